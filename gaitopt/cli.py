@@ -1,0 +1,129 @@
+"""Command-line jobs: thin wrappers that parse arguments, call the library and set exit codes.
+
+Exit codes: 0 success, 1 a failed computation (integration, solve, verification), 2 bad input.
+Results are written to a temporary folder and moved into place only when complete.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import shutil
+import sys
+import tempfile
+import warnings
+from pathlib import Path
+from typing import Callable, Iterator
+
+from . import __version__
+from .problem import ProblemError
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+
+
+def _error(message: str) -> None:
+    print(f"gaitopt: error: {message}", file=sys.stderr)
+
+
+@contextlib.contextmanager
+def staged_output(final: Path) -> Iterator[Path]:
+    """A scratch folder that replaces ``final`` only if the block completes."""
+    final = final.resolve()
+    final.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.", dir=final.parent))
+    try:
+        yield tmp
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    if final.exists():
+        old = final.with_name(f".{final.name}.old")
+        shutil.rmtree(old, ignore_errors=True)
+        final.rename(old)
+        tmp.rename(final)
+        shutil.rmtree(old, ignore_errors=True)
+    else:
+        tmp.rename(final)
+
+
+@contextlib.contextmanager
+def progress_bar(description: str, enabled: bool = True) -> Iterator[Callable[[float, float], None]]:
+    """A rich progress bar on stderr, updated as ``update(done, total)``."""
+    if not enabled:
+        yield lambda done, total: None
+        return
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    with Progress(TextColumn("{task.description}"), BarColumn(),
+                  TextColumn("{task.completed:.1f}/{task.total:.1f} s simulated"),
+                  TimeElapsedColumn(), transient=True,
+                  console=_stderr_console()) as bar:
+        task = bar.add_task(description, total=None)
+
+        def update(done: float, total: float) -> None:
+            bar.update(task, completed=done, total=total)
+
+        yield update
+
+
+def _stderr_console():
+    from rich.console import Console
+
+    return Console(stderr=True)
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from .problem import load_problem
+    from .report.figures import simulation_figures
+    from .simulate import SimulationError, dumps, simulate, summary
+
+    problem = load_problem(args.problem)
+    out = Path(args.out) if args.out else Path("results") / problem.name
+    try:
+        with progress_bar(f"simulating {problem.name}", not args.quiet) as update:
+            result = simulate(problem, progress=update)
+    except SimulationError as exc:
+        _error(f"{args.problem}: {exc}")
+        return EXIT_FAILED
+    data = summary(problem, result)
+    with staged_output(out) as tmp:
+        (tmp / "summary.json").write_text(dumps(data) + "\n")
+        result.save_csv(tmp / "trajectory.csv")
+        simulation_figures(result, tmp, title=problem.name)
+    speed = data["average_speed"]
+    print(f"{problem.name}: forward speed {speed['forward'] * 100:.2f} cm/s, vertical "
+          f"{speed['vertical'] * 100:.2f} cm/s (last {data['average_window']['cycles']} cycles); "
+          f"peak |M_Theta| {data['peak_abs_moment']:.3f} N*m; frequency "
+          f"{data['frequency']:.3f} Hz -> {out}")
+    return EXIT_OK
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="gaitopt", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"gaitopt {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    sim = sub.add_parser("simulate", help="simulate a problem file forward in time")
+    sim.add_argument("problem", help="problem YAML file")
+    sim.add_argument("--out", help="output folder (default: results/<problem name>)")
+    sim.add_argument("--quiet", action="store_true", help="no progress bar")
+    sim.set_defaults(func=cmd_simulate)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    warnings.simplefilter("default")
+    try:
+        return args.func(args)
+    except ProblemError as exc:
+        _error(str(exc))
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        _error("interrupted")
+        return EXIT_FAILED
+
+
+if __name__ == "__main__":
+    sys.exit(main())

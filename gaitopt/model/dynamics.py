@@ -1,0 +1,211 @@
+"""Lagrangian dynamics of the swimming chain with the CPG integrated (MODEL.md section 2).
+
+With s = (q, phi), q = (X, Z, Theta), T(s, ds) the kinetic energy and V(s) the potential,
+Lagrange's equations of the second kind read M(s) dds + b(s, ds) + dV/ds = Q(s, ds) + (0, tau).
+The joint angles phi come from the CPG and are prescribed, so
+
+    ddq = M_qq^-1 (Q_q - b_q - dV/dq - M_qphi ddphi)           (the swimming motion)
+    tau = M_phiq ddq + M_phiphi ddphi + b_phi + dV/dphi - Q_phi (the joint torques imposing phi)
+
+All of it is built symbolically (``hessian``, ``jtimes``), never hand-expanded. The model state
+is x = (q, dq, x_cpg); phi, dphi and ddphi are functions of x_cpg alone (the CPG is autonomous),
+so the whole system is an autonomous ODE dx/dt = f(x, p).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import casadi as ca
+
+from . import cpg as cpg_mod
+from .hydrodynamics import link_force
+from .kinematics import chain, e, n
+from .parameters import Layout, Topology, gait_layout, model_layout
+
+BODY_STATES = ("X", "Z", "Theta", "dX", "dZ", "dTheta")
+BODY_UNITS = ("m", "m", "rad", "m/s", "m/s", "rad/s")
+
+
+@dataclass(frozen=True)
+class Output:
+    """A named model output with its unit (read by reports and plots)."""
+
+    name: str
+    unit: str
+    label: str
+    size: int = 1
+
+
+@dataclass
+class SwimmerModel:
+    """The symbolic model of one topology, with its CasADi functions.
+
+    Attributes
+    ----------
+    rhs : casadi.Function
+        ``rhs(x, p) -> dx``, x of shape (n_states,), p of shape (layout.size,).
+    outputs : casadi.Function
+        ``outputs(x, p) -> y``; rows named by :attr:`output_info`.
+    inverse : casadi.Function
+        ``inverse(s, ds, ddphi, p) -> (ddq, tau_generalised)`` for prescribed joints.
+    forward_full : casadi.Function
+        ``forward_full(s, ds, tau_generalised, p) -> dds``: all coordinates free, joints driven
+        by torques (the independent path that checks the inverse dynamics).
+    """
+
+    topology: Topology
+    layout: Layout = field(init=False)
+    rhs: ca.Function = field(init=False)
+    outputs: ca.Function = field(init=False)
+    inverse: ca.Function = field(init=False)
+    forward_full: ca.Function = field(init=False)
+    energy: ca.Function = field(init=False)
+    geometry: ca.Function = field(init=False)
+    output_info: tuple[Output, ...] = field(init=False)
+
+    def __post_init__(self) -> None:
+        top = self.topology
+        nb, nj = top.n_body, top.n_joints
+        self.layout = model_layout(top)
+        p = ca.SX.sym("p", self.layout.size)
+        P = self.layout.split(p)
+
+        s = ca.SX.sym("s", 3 + nj)
+        ds = ca.SX.sym("ds", 3 + nj)
+        links = chain(s, P, nb, top.has_fins, P["angle_of_attack"])
+
+        # ---- kinetic and potential energy
+        T = 0
+        for link in links:
+            v = ca.jtimes(link.com, s, ds)
+            w = ca.jtimes(link.angle, s, ds)
+            T += 0.5 * link.mass * ca.dot(v, v) + 0.5 * link.inertia * w * w
+            strip = P["rho"] * math.pi * (link.span / 2) ** 2 * link.length
+            if link.kind == "fin":
+                strip = strip * P["fin_count"]
+            v_n = ca.dot(ca.jtimes(link.centroid, s, ds), n(link.angle))
+            T += 0.5 * P["added_mass"] * strip * v_n * v_n
+        M = ca.hessian(T, ds)[0]
+        b = ca.jtimes(ca.gradient(T, ds), s, ds) - ca.gradient(T, s)
+
+        weight = sum(link.mass * link.com[1] for link in links)
+        head = links[0]
+        up = -n(head.angle)
+        buoy = sum(link.mass * link.com[1] for link in links[1:])
+        buoy += head.mass * (head.com[1] + P["buoyancy_head_offset"] * up[1])
+        V = P["g"] * (weight - P["buoyancy_ratio"] * buoy)
+        dV = ca.gradient(V, s)
+
+        # ---- hydrodynamic forces, generalised by virtual work
+        water = ca.vertcat(P["current"], 0)
+        Q = ca.SX.zeros(3 + nj)
+        forces = []
+        for link in links:
+            velocity = ca.jtimes(link.centroid, s, ds) - water
+            F = link_force(link, velocity, P)
+            forces.append(F)
+            Qi = ca.mtimes(ca.jacobian(link.centroid, s).T, F)
+            if link.kind == "fin":   # eq. (5) leaves the fins' moment out of M_Theta
+                Qi[2] = P["fin_moment"] * Qi[2]
+            Q += Qi
+        F_total = sum(forces)
+        drag_power = -sum(ca.dot(F, ca.jtimes(link.centroid, s, ds) - water)
+                          for F, link in zip(forces, links))
+
+        # ---- reduce: phi prescribed
+        iq, ip = slice(0, 3), slice(3, 3 + nj)
+        ddphi = ca.SX.sym("ddphi", nj)
+        rest = Q - b - dV
+        ddq = ca.solve(M[iq, iq], rest[iq] - ca.mtimes(M[iq, ip], ddphi))
+        tau = ca.mtimes(M[ip, iq], ddq) + ca.mtimes(M[ip, ip], ddphi) - rest[ip]
+        self.inverse = ca.Function("inverse", [s, ds, ddphi, p], [ddq, tau],
+                                   ["s", "ds", "ddphi", "p"], ["ddq", "tau"])
+        tau_in = ca.SX.sym("tau", nj)
+        generalised = ca.vertcat(ca.SX.zeros(3), tau_in)
+        self.forward_full = ca.Function("forward_full", [s, ds, tau_in, p],
+                                        [ca.solve(M, rest + generalised)],
+                                        ["s", "ds", "tau", "p"], ["dds"])
+
+        com = sum(link.mass * link.com for link in links) / sum(link.mass for link in links)
+        ang = 0
+        for link in links:
+            v = ca.jtimes(link.com, s, ds)
+            ang += link.mass * (link.com[0] * v[1] - link.com[1] * v[0])
+            ang += link.inertia * ca.jtimes(link.angle, s, ds)
+        self.energy = ca.Function("energy", [s, ds, p], [T, V, drag_power, com, ang],
+                                  ["s", "ds", "p"],
+                                  ["kinetic", "potential", "drag_power", "com", "ang_mom"])
+
+        # ---- compose with the CPG: x = (q, dq, x_cpg)
+        n_cpg = cpg_mod.n_states(nj)
+        x = ca.SX.sym("x", 6 + n_cpg)
+        q, dq, xc = x[0:3], x[3:6], x[6:]
+        G = gait_layout(top).split(p[: gait_layout(top).size])
+        fc = cpg_mod.cpg_rhs(xc, G, nb, top.has_fins)
+        phi = cpg_mod.joint_angles(xc, nj)
+        dphi = ca.jtimes(phi, xc, fc)
+        ddphi_x = ca.jtimes(dphi, xc, fc)
+        sx, dsx = ca.vertcat(q, phi), ca.vertcat(dq, dphi)
+        ddq_x, tau_x = self.inverse(sx, dsx, ddphi_x, p)
+        self.rhs = ca.Function("rhs", [x, p], [ca.vertcat(dq, ddq_x, fc)], ["x", "p"], ["dx"])
+
+        # Servo torque: the fins' generalised torque is shared by their servos.
+        per_servo = ca.vertcat(tau_x[:nb], tau_x[nb:] / P["fin_count"]) if top.has_fins else tau_x
+        F_fun = ca.Function("F", [s, ds, p], [F_total, Q[2]])
+        F_x, M_x = F_fun(sx, dsx, p)
+        T_x, V_x, D_x, com_x, ang_x = self.energy(sx, dsx, p)
+        joint_power = tau_x * dphi
+        info = [Output("X", "m", "$X$"), Output("Z", "m", "$Z$"),
+                Output("Theta", "rad", r"$\Theta$"), Output("dX", "m/s", r"$\dot X$"),
+                Output("dZ", "m/s", r"$\dot Z$"), Output("dTheta", "rad/s", r"$\dot\Theta$"),
+                Output("phi", "rad", r"$\varphi$", nj), Output("dphi", "rad/s", r"$\dot\varphi$", nj),
+                Output("ddphi", "rad/s^2", r"$\ddot\varphi$", nj),
+                Output("F_X", "N", "$F_X$"), Output("F_Z", "N", "$F_Z$"),
+                Output("M_Theta", "N*m", r"$M_\Theta$"),
+                Output("tau", "N*m", r"$\tau$ (per servo)", nj),
+                Output("joint_power", "W", r"$\tau\dot\varphi$ (per joint)", nj),
+                Output("drag_power", "W", "dissipated drag power"),
+                Output("kinetic_energy", "J", "$T$"), Output("potential_energy", "J", "$V$"),
+                Output("com", "m", "centre of mass", 2),
+                Output("angular_momentum", "kg*m^2/s", "$L$")]
+        values = [q, dq, phi, dphi, ddphi_x, F_x[0], F_x[1], M_x, per_servo, joint_power,
+                  D_x, T_x, V_x, com_x, ang_x]
+        self.output_info = tuple(info)
+        self.outputs = ca.Function("outputs", [x, p], [ca.vertcat(*values)], ["x", "p"], ["y"])
+
+        # ---- geometry for drawing: joints, fin root and tip, head tip
+        pts = [ca.vertcat(s[0], s[1]) + P["head_length"] * e(links[0].angle)]
+        joint, theta = ca.vertcat(s[0], s[1]), s[2]
+        pts.append(joint)
+        for k in range(nb):
+            if k >= 1:
+                theta = theta + s[3 + k]
+            joint = joint - P["body_length"][k] * e(theta)
+            pts.append(joint)
+        if top.has_fins:
+            beta = links[-1].angle
+            root = ca.vertcat(s[0], s[1]) + P["fin_hinge"] * e(links[0].angle)
+            pts += [root, root - P["fin_length"] * e(beta)]
+        points = ca.substitute(ca.horzcat(*pts), s, sx)
+        self.geometry = ca.Function("geometry", [x, p], [points], ["x", "p"], ["points"])
+
+    # ------------------------------------------------------------------ helpers
+    @property
+    def n_states(self) -> int:
+        return 6 + cpg_mod.n_states(self.topology.n_joints)
+
+    def output_slices(self) -> dict[str, slice]:
+        out, start = {}, 0
+        for item in self.output_info:
+            out[item.name] = slice(start, start + item.size)
+            start += item.size
+        return out
+
+
+@lru_cache(maxsize=8)
+def build_model(topology: Topology) -> SwimmerModel:
+    """The model of one topology, built once per process."""
+    return SwimmerModel(topology)

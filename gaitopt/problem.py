@@ -1,0 +1,418 @@
+"""YAML problem definitions: parse once, validate once, then immutable.
+
+A *problem file* names a robot file, a gait (the CPG's drive and shape parameters) and the
+simulation settings. A *robot file* holds the physical parameters. Every numeric value of a
+robot file may be written plainly (``0.3``) or with its provenance and unit::
+
+    length: {value: 0.30, unit: m, source: "estimate: photo of the prototype in Fig. 1"}
+
+A unit, when given, must be the SI unit gaitopt expects for that field (no conversion is
+done: a wrong unit is an input error, not a silent factor of 100).
+
+All input errors are raised as :class:`ProblemError` with a one-line message naming the file,
+the field and the problem.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import yaml
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    ValidationError,
+    model_validator,
+)
+
+
+class ProblemError(ValueError):
+    """Bad input: a malformed file, an unknown key, a missing field, a non-physical value."""
+
+
+# --------------------------------------------------------------------------- SI quantities
+def _si(unit: str, **constraints: Any) -> Any:
+    """A float field in SI ``unit`` that also accepts ``{value, unit, source, note}``."""
+
+    def unwrap(raw: Any) -> Any:
+        if isinstance(raw, dict):
+            unknown = set(raw) - {"value", "unit", "source", "note"}
+            if unknown:
+                raise ValueError(f"unknown key(s) {sorted(unknown)} in a quantity "
+                                 "(allowed: value, unit, source, note)")
+            if "value" not in raw:
+                raise ValueError("a quantity written as a mapping needs 'value'")
+            given = raw.get("unit")
+            if given is not None and str(given) != unit:
+                raise ValueError(f"unit '{given}' given, expected '{unit}' (gaitopt takes SI "
+                                 "values only and does not convert)")
+            raw = raw["value"]
+        if isinstance(raw, bool) or not isinstance(raw, (int, float)):
+            raise ValueError(f"expected a number in {unit}, got {raw!r}")
+        if not math.isfinite(raw):
+            raise ValueError(f"expected a finite number, got {raw!r}")
+        return float(raw)
+
+    return Annotated[float, BeforeValidator(unwrap), Field(json_schema_extra={"unit": unit},
+                                                           **constraints)]
+
+
+Length = _si("m", gt=0)
+Offset = _si("m", ge=0)
+Mass = _si("kg", gt=0)
+Inertia = _si("kg*m^2", gt=0)
+Area = _si("m^2", ge=0)
+Angle = _si("rad")
+Dimensionless = _si("1")
+
+
+class Frozen(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+# --------------------------------------------------------------------------- robot
+class Head(Frozen):
+    """Link 0: the head with the swivel unit, hinged to link 1 at J1 = (X, Z)."""
+
+    length: Length
+    mass: Mass
+    inertia: Inertia = Field(description="about the head's own centre of mass")
+    com_offset: Offset = Field(description="J1 to the centre of mass, forward along the head")
+    centroid_offset: Offset = Field(description="J1 to the area centroid, forward")
+    normal_area: Area = Field(description="area facing motion normal to the head, dolphin mode")
+    lateral_area: Area | None = Field(None, description="area facing lateral motion (fish mode)")
+    cross_section: Area = Field(description="frontal cross-section S_delta (approach stream)")
+    span: Length | None = Field(None, description="width used for strip-theory added mass")
+
+    @model_validator(mode="after")
+    def _offsets_on_link(self) -> "Head":
+        _check_on_link(self, "head")
+        return self
+
+
+class BodyLink(Frozen):
+    """A posterior body link k, hinged at its front joint J_k."""
+
+    length: Length
+    mass: Mass
+    inertia: Inertia
+    com_offset: Offset = Field(description="front joint to centre of mass, backward")
+    centroid_offset: Offset = Field(description="front joint to area centroid, backward")
+    normal_area: Area = Field(description="area facing motion normal to the link")
+    span: Length | None = None
+
+    @model_validator(mode="after")
+    def _offsets_on_link(self) -> "BodyLink":
+        _check_on_link(self, "body link")
+        return self
+
+
+class Fins(Frozen):
+    """The pectoral fins: identical, hinged on the head, driven by one joint signal."""
+
+    count: Literal[1, 2] = 2
+    hinge_offset: Offset = Field(description="J1 to the fins' hinge, forward along the head")
+    length: Length
+    mass: Mass = Field(description="one fin")
+    inertia: Inertia = Field(description="one fin, about its centre of mass")
+    com_offset: Offset
+    centroid_offset: Offset
+    area: Area = Field(description="one fin's planform area")
+    span: Length | None = None
+
+    @model_validator(mode="after")
+    def _offsets_on_link(self) -> "Fins":
+        _check_on_link(self, "fin")
+        return self
+
+
+def _check_on_link(link: Any, what: str) -> None:
+    for name in ("com_offset", "centroid_offset"):
+        if getattr(link, name) > link.length:
+            raise ValueError(f"{name} {getattr(link, name)} m lies beyond the {what}'s "
+                             f"length {link.length} m")
+
+
+class Hydrodynamics(Frozen):
+    normal_coefficient: Dimensionless = Field(1.28, ge=0, description="C1, flat plate")
+    axial_coefficient: Dimensionless = Field(0.295, ge=0, description="C2, bullet, head only")
+    friction_ratio: Dimensionless = Field(0.5, ge=0, le=1,
+                                          description="k_f: friction drag / approach stream")
+    smoothing_speed: _si("m/s", gt=0) = Field(1e-3, description="epsilon of |v|~sqrt(v^2+eps^2)")
+    added_mass: bool = Field(False, description="strip-theory added mass (needs every span)")
+    fin_moment_in_pitch: bool = Field(
+        True, description="include the fins' moment in M_Theta; false reproduces eq. (5)")
+    current: _si("m/s") = Field(0.0, description="uniform water current along +X")
+
+
+class Buoyancy(Frozen):
+    ratio: Dimensionless = Field(1.0, gt=0, description="buoyancy / weight, 1 = neutral")
+    head_offset: _si("m") = Field(0.0, description="centre of buoyancy above the head's centre "
+                                                   "of mass (restoring pitch when > 0)")
+
+
+class Servos(Frozen):
+    stall_torque: _si("N*m", gt=0)
+    no_load_speed: _si("rad/s", gt=0)
+
+
+class Robot(Frozen):
+    name: str
+    description: str = ""
+    water_density: _si("kg/m^3", gt=0) = 1000.0
+    gravity: _si("m/s^2", ge=0) = 9.81
+    head: Head
+    body: list[BodyLink] = Field(min_length=1)
+    fins: Fins | None = None
+    hydrodynamics: Hydrodynamics = Hydrodynamics()
+    buoyancy: Buoyancy = Buoyancy()
+    servos: Servos
+
+    @model_validator(mode="after")
+    def _added_mass_needs_spans(self) -> "Robot":
+        if self.hydrodynamics.added_mass:
+            links = [self.head, *self.body] + ([self.fins] if self.fins else [])
+            if any(link.span is None for link in links):
+                raise ValueError("hydrodynamics.added_mass needs a 'span' on every link")
+        if self.fins is not None and self.fins.hinge_offset > self.head.length:
+            raise ValueError("fins.hinge_offset lies beyond the head's length")
+        return self
+
+    @property
+    def n_body(self) -> int:
+        return len(self.body)
+
+    @property
+    def n_joints(self) -> int:
+        return self.n_body + (1 if self.fins is not None else 0)
+
+    def joint_names(self) -> list[str]:
+        names = [f"J{k + 1}" for k in range(self.n_body)]
+        return names + (["fins"] if self.fins is not None else [])
+
+
+# --------------------------------------------------------------------------- CPG and gait
+class CPGConstants(Frozen):
+    """Drive-to-oscillator constants (MODEL.md section 4).
+
+    The paper does not publish its constants. Defaults keep Ijspeert et al. (2007)'s body
+    values except the frequency gain, chosen so that nu(5) = 1.65 Hz (the paper's Fig. 5).
+    """
+
+    drive_low: Dimensionless = 1.0
+    drive_high: Dimensionless = 5.0
+    frequency_gain: _si("Hz", gt=0) = Field(0.27, description="c_nu1 [Hz per unit drive]; "
+                                            "choice: 0.27*5 + 0.3 = 1.65 Hz (paper Fig. 5)")
+    frequency_offset: _si("Hz", ge=0) = Field(0.3, description="c_nu0, Ijspeert 2007")
+    amplitude_gain: _si("rad", ge=0) = Field(0.065, description="c_R1, Ijspeert 2007")
+    amplitude_offset: _si("rad", ge=0) = Field(0.196, description="c_R0, Ijspeert 2007")
+    amplitude_scales: list[Dimensionless] | None = Field(
+        None, description="per-joint factor on R(d) (body joints, then fins); default 1")
+    convergence_rate: _si("1/s", gt=0) = Field(20.0, description="a, Ijspeert 2007")
+    coupling_weight: _si("1/s", ge=0) = Field(10.0, description="neighbour weights, Ijspeert")
+
+    @model_validator(mode="after")
+    def _drive_range(self) -> "CPGConstants":
+        if self.drive_low >= self.drive_high:
+            raise ValueError(f"drive_low {self.drive_low} must be below drive_high "
+                             f"{self.drive_high}")
+        return self
+
+    def frequency(self, drive: float) -> float:
+        """nu(d) [Hz]; 0 outside the saturation range."""
+        if not self.drive_low <= drive <= self.drive_high:
+            return 0.0
+        return self.frequency_gain * drive + self.frequency_offset
+
+    def amplitude(self, drive: float) -> float:
+        """R(d) [rad]; 0 outside the saturation range (the robot rests)."""
+        if not self.drive_low <= drive <= self.drive_high:
+            return 0.0
+        return self.amplitude_gain * drive + self.amplitude_offset
+
+
+class Drive(Frozen):
+    left: Dimensionless = Field(ge=0, description="d_l, feeds the L (dorsal) oscillators")
+    right: Dimensionless = Field(ge=0, description="d_r, feeds the R (ventral) oscillators")
+
+
+class Gait(Frozen):
+    drive: Drive
+    angle_of_attack: Angle = Field(0.0, description="alpha of the pectoral fins")
+    phase_lags: list[Angle] | None = Field(
+        None, description="lag between body joints k and k+1 (n_body - 1 values); "
+                          "default 2*pi/n_body (Ijspeert's phase bias)")
+    fin_phase: Angle = Field(0.0, description="psi_f: lag of the fins behind joint 1")
+    amplitudes: list[_si("rad", ge=0)] | None = Field(
+        None, description="set R_j per joint directly (joint amplitude is 2 R_j); "
+                          "default: from the drive")
+    frequency: _si("Hz", gt=0) | None = Field(None, description="set nu directly")
+    initial_phase: Angle = Field(0.0, description="phase of the L oscillators at t = 0; "
+                                                  "pi mirrors the gait (phi -> -phi)")
+
+
+class InitialState(Frozen):
+    position: tuple[float, float, float] = Field((0.0, 0.0, 0.0),
+                                                 description="X [m], Z [m], Theta [rad]")
+    velocity: tuple[float, float, float] = Field((0.0, 0.0, 0.0),
+                                                 description="dX [m/s], dZ [m/s], dTheta [rad/s]")
+
+
+class Simulation(Frozen):
+    duration: _si("s", gt=0) = 10.0
+    integrator: Literal["cvodes", "rk4"] = "cvodes"
+    rtol: Dimensionless = Field(1e-8, gt=0, lt=1)
+    atol: Dimensionless = Field(1e-10, gt=0)
+    rk4_step: _si("s", gt=0) = Field(2.5e-3, description="RK4 step (documented accuracy)")
+    samples_per_cycle: int = Field(64, ge=8, le=4096)
+    average_cycles: int = Field(3, ge=1)
+    initial: InitialState = InitialState()
+
+
+class ProblemSpec(Frozen):
+    """The problem file as written (robot still a path)."""
+
+    name: str | None = None
+    description: str = ""
+    robot: str
+    robot_overrides: dict[str, Any] = Field(default_factory=dict)
+    mode: Literal["dolphin"] = "dolphin"
+    cpg: CPGConstants = CPGConstants()
+    gait: Gait
+    simulation: Simulation = Simulation()
+
+
+class Problem(Frozen):
+    """A validated problem: the robot resolved and every cross-field rule checked."""
+
+    name: str
+    path: str
+    spec: ProblemSpec
+    robot: Robot
+    raw: dict[str, Any]
+
+    @property
+    def gait(self) -> Gait:
+        return self.spec.gait
+
+    @property
+    def cpg(self) -> CPGConstants:
+        return self.spec.cpg
+
+    @property
+    def simulation(self) -> Simulation:
+        return self.spec.simulation
+
+
+# --------------------------------------------------------------------------- loading
+def _format(err: ValidationError, where: str) -> str:
+    first = err.errors()[0]
+    loc = ".".join(str(part) for part in first["loc"]) or "(top level)"
+    kind = first["type"]
+    if kind == "extra_forbidden":
+        return f"{where}: {loc}: unknown key"
+    if kind == "missing":
+        return f"{where}: {loc}: missing required field"
+    msg = first["msg"].removeprefix("Value error, ")
+    shown = first.get("input")
+    suffix = "" if isinstance(shown, (dict, list)) or shown is None else f" (got {shown!r})"
+    return f"{where}: {loc}: {msg}{suffix}"
+
+
+def _read_yaml(path: Path) -> dict[str, Any]:
+    if not path.is_file():
+        raise ProblemError(f"{path}: file not found")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        line = f" at line {mark.line + 1}" if mark is not None else ""
+        raise ProblemError(f"{path}: malformed YAML{line}: "
+                           f"{getattr(exc, 'problem', None) or exc}") from None
+    if not isinstance(data, dict):
+        raise ProblemError(f"{path}: expected a mapping at the top level")
+    return data
+
+
+def _deep_merge(base: dict[str, Any], extra: dict[str, Any], where: str) -> dict[str, Any]:
+    out = copy.deepcopy(base)
+    for key, value in extra.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _deep_merge(out[key], value, f"{where}.{key}")
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def provenance(raw_robot: dict[str, Any], prefix: str = "") -> dict[str, str]:
+    """Map dotted field paths to the 'source' given for them in a robot file."""
+    found: dict[str, str] = {}
+    items = raw_robot.items() if isinstance(raw_robot, dict) else enumerate(raw_robot)
+    for key, value in items:
+        path = f"{prefix}{key}"
+        if isinstance(value, dict) and "value" in value:
+            found[path] = str(value.get("source", "unspecified"))
+        elif isinstance(value, (dict, list)):
+            found.update(provenance(value, path + "."))
+    return found
+
+
+def load_robot(path: str | Path, overrides: dict[str, Any] | None = None) -> tuple[Robot, dict]:
+    path = Path(path)
+    raw = _read_yaml(path)
+    if overrides:
+        raw = _deep_merge(raw, overrides, "robot_overrides")
+    try:
+        return Robot.model_validate(raw), raw
+    except ValidationError as err:
+        raise ProblemError(_format(err, str(path))) from None
+
+
+def _check_gait(problem: ProblemSpec, robot: Robot, where: str) -> None:
+    gait, cpg = problem.gait, problem.cpg
+    for side in ("left", "right"):
+        d = getattr(gait.drive, side)
+        if d > cpg.drive_high:
+            raise ProblemError(f"{where}: gait.drive.{side}: {d} is above cpg.drive_high "
+                               f"{cpg.drive_high} (the paper's maximum drive is 5)")
+    if gait.phase_lags is not None and len(gait.phase_lags) != robot.n_body - 1:
+        raise ProblemError(f"{where}: gait.phase_lags: {len(gait.phase_lags)} values given, "
+                           f"the robot has {robot.n_body - 1} body joint pairs")
+    if gait.amplitudes is not None and len(gait.amplitudes) != robot.n_joints:
+        raise ProblemError(f"{where}: gait.amplitudes: {len(gait.amplitudes)} values given, "
+                           f"the robot has {robot.n_joints} joints {robot.joint_names()}")
+    scales = cpg.amplitude_scales
+    if scales is not None and len(scales) != robot.n_joints:
+        raise ProblemError(f"{where}: cpg.amplitude_scales: {len(scales)} values given, "
+                           f"the robot has {robot.n_joints} joints {robot.joint_names()}")
+    if gait.angle_of_attack != 0 and robot.fins is None:
+        raise ProblemError(f"{where}: gait.angle_of_attack: the robot has no fins")
+
+
+def problem_from_dict(raw: dict[str, Any], where: str, base_dir: Path) -> Problem:
+    """Validate a problem mapping (as read from YAML) whose robot path is relative to base_dir."""
+    try:
+        spec = ProblemSpec.model_validate(raw)
+    except ValidationError as err:
+        raise ProblemError(_format(err, where)) from None
+    robot_path = (base_dir / spec.robot).resolve()
+    if not robot_path.is_file():
+        raise ProblemError(f"{where}: robot: robot file '{spec.robot}' not found "
+                           f"(looked at {robot_path})")
+    robot, _ = load_robot(robot_path, spec.robot_overrides)
+    _check_gait(spec, robot, where)
+    name = spec.name or Path(where).stem
+    return Problem(name=name, path=where, spec=spec, robot=robot, raw=copy.deepcopy(raw))
+
+
+def load_problem(path: str | Path) -> Problem:
+    """Read and validate a problem file; raise :class:`ProblemError` with a one-line message."""
+    path = Path(path)
+    raw = _read_yaml(path)
+    return problem_from_dict(raw, str(path), path.parent)

@@ -1,0 +1,306 @@
+"""Forward simulation of a problem: the body and its CPG from one symbolic right-hand side.
+
+Two integrators over the same ``rhs(x, p)``:
+
+- ``cvodes``: CVODES (through CasADi) with error control (rtol, atol);
+- ``rk4``: classical fixed-step Runge-Kutta, the integrator the NLP transcription uses.
+
+Joint work and dissipated drag energy are integrated alongside as two extra states (exact
+quadratures of the same integrator), so the energy balance can be checked to integration
+accuracy rather than to the sampling of the output grid.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+import casadi as ca
+import numpy as np
+
+from . import __version__
+from .codegen import compiled
+from .integrators import rk4_interval
+from .model import cpg as cpg_mod
+from .model.dynamics import SwimmerModel, build_model
+from .model.parameters import Topology, gait_values, physical_values
+from .problem import Problem
+
+
+class SimulationError(RuntimeError):
+    """The integrator failed (e.g. too many steps, a non-finite state)."""
+
+
+ProgressCallback = Callable[[float, float], None]   # (time reached, total time)
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """Time histories of one simulation.
+
+    Attributes
+    ----------
+    time : ndarray, shape (n_samples,)
+    states : ndarray, shape (n_states, n_samples)
+        x = (X, Z, Theta, dX, dZ, dTheta, x_cpg).
+    outputs : dict of ndarray, each shape (size, n_samples)
+        The model's named outputs (see :attr:`units`).
+    work : ndarray, shape (n_samples,)
+        Cumulative joint work, int sum_j tau_j dphi_j dt [J].
+    dissipated : ndarray, shape (n_samples,)
+        Cumulative energy dissipated by drag [J].
+    """
+
+    time: np.ndarray
+    states: np.ndarray
+    outputs: dict[str, np.ndarray]
+    units: dict[str, str]
+    labels: dict[str, str]
+    work: np.ndarray
+    dissipated: np.ndarray
+    frequency: float
+    joint_names: tuple[str, ...]
+    parameters: np.ndarray
+    integrator: str
+    samples_per_cycle: int
+    points: np.ndarray = field(repr=False)   # shape (2, n_points, n_samples), for drawing
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        value = self.outputs[name]
+        return value[0] if value.shape[0] == 1 else value
+
+    def window(self, cycles: int) -> slice:
+        """Samples spanning the last ``cycles`` whole cycles (or the last half at rest)."""
+        n = self.time.size - 1
+        if self.frequency <= 0:
+            return slice(n // 2, n + 1)
+        span = min(cycles, n // self.samples_per_cycle) * self.samples_per_cycle
+        if span == 0:
+            raise ValueError("the simulation is shorter than one cycle: no whole cycle to "
+                             "average over")
+        return slice(n - span, n + 1)
+
+    def average_speed(self, cycles: int) -> dict[str, float]:
+        """Average forward, vertical and resultant speed [m/s] over the last whole cycles.
+
+        forward = dX / dt, vertical = dZ / dt over the window, resultant = the norm of both.
+        """
+        w = self.window(cycles)
+        t = self.time[w]
+        dt = t[-1] - t[0]
+        fwd = (self["X"][w][-1] - self["X"][w][0]) / dt
+        vert = (self["Z"][w][-1] - self["Z"][w][0]) / dt
+        return {"forward": float(fwd), "vertical": float(vert),
+                "resultant": float(math.hypot(fwd, vert))}
+
+    def summary(self, cycles: int) -> dict[str, object]:
+        w = self.window(cycles)
+        tau = self.outputs["tau"]
+        duration = self.time[w][-1] - self.time[w][0]
+        work = self.work[w][-1] - self.work[w][0]
+        distance = self["X"][w][-1] - self["X"][w][0]
+        speeds = self.average_speed(cycles)
+        return {
+            "average_speed": speeds,
+            "average_window": {"start": float(self.time[w][0]), "end": float(self.time[w][-1]),
+                               "cycles": int(round(duration * self.frequency))
+                               if self.frequency > 0 else 0},
+            "peak_abs_moment": float(np.max(np.abs(self["M_Theta"]))),
+            "peak_abs_moment_steady": float(np.max(np.abs(self["M_Theta"][w]))),
+            "peak_abs_joint_torque": {name: float(np.max(np.abs(tau[j])))
+                                      for j, name in enumerate(self.joint_names)},
+            "peak_abs_joint_speed": {name: float(np.max(np.abs(self.outputs["dphi"][j])))
+                                     for j, name in enumerate(self.joint_names)},
+            "frequency": self.frequency,
+            "mean_joint_power": float(work / duration),
+            "energy_per_cycle": float(work / duration / self.frequency)
+            if self.frequency > 0 else 0.0,
+            "energy_per_distance": float(work / distance) if distance > 0 else None,
+            "mean_pitch": float(np.mean(self["Theta"][w])),
+            "integrator": self.integrator,
+            "duration": float(self.time[-1]),
+            "units": {"average_speed": "m/s", "peak_abs_moment": "N*m",
+                      "peak_abs_joint_torque": "N*m", "peak_abs_joint_speed": "rad/s",
+                      "frequency": "Hz", "mean_joint_power": "W", "energy_per_cycle": "J",
+                      "energy_per_distance": "J/m", "mean_pitch": "rad"},
+        }
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """Flat named columns with units, for CSV."""
+        cols = {"t [s]": self.time}
+        for name, value in self.outputs.items():
+            unit = self.units[name]
+            if value.shape[0] == 1:
+                cols[f"{name} [{unit}]"] = value[0]
+            else:
+                names = (self.joint_names if value.shape[0] == len(self.joint_names)
+                         else ("x", "z"))
+                for row, sub in zip(value, names):
+                    cols[f"{name}_{sub} [{unit}]"] = row
+        cols["joint_work [J]"] = self.work
+        cols["dissipated_energy [J]"] = self.dissipated
+        return cols
+
+    def save_csv(self, path) -> None:
+        cols = self.columns()
+        header = ",".join(cols)
+        data = np.column_stack(list(cols.values()))
+        np.savetxt(path, data, delimiter=",", header=header, comments="", fmt="%.9g")
+
+
+# --------------------------------------------------------------------------- setup
+def parameter_vector(problem: Problem, model: SwimmerModel | None = None) -> np.ndarray:
+    model = model or build_model(Topology.of(problem.robot))
+    values = gait_values(problem.gait, problem.cpg, problem.robot)
+    values.update(physical_values(problem.robot))
+    return model.layout.pack(values)
+
+
+def initial_state(problem: Problem, model: SwimmerModel, p: np.ndarray) -> np.ndarray:
+    """Body at the given pose and velocity; CPG at rest with phases at their biases."""
+    G = model.layout.unpack(p)
+    top = model.topology
+    x_cpg = cpg_mod.initial_state(G["phase_lags"], float(G["fin_phase"][0]), top.n_body,
+                                  top.has_fins, problem.gait.initial_phase)
+    init = problem.simulation.initial
+    return np.concatenate([init.position, init.velocity, x_cpg])
+
+
+class Simulator:
+    """Integrates a model on a uniform output grid, in chunks (for progress reporting)."""
+
+    def __init__(self, model: SwimmerModel, method: str = "cvodes", rtol: float = 1e-8,
+                 atol: float = 1e-10, rk4_step: float = 2.5e-3, compile: bool = True):
+        if method not in ("cvodes", "rk4"):
+            raise ValueError(f"unknown integrator '{method}' (valid: cvodes, rk4)")
+        self.model, self.method = model, method
+        self.rtol, self.atol, self.rk4_step = rtol, atol, rk4_step
+        x = ca.SX.sym("x", model.n_states)
+        p = ca.SX.sym("p", model.layout.size)
+        y = model.outputs(x, p)
+        sl = model.output_slices()
+        quad = ca.vertcat(ca.sum1(y[sl["joint_power"]]), y[sl["drag_power"]])
+        # The right-hand side with the energy quadratures, compiled to C once (cached on disk).
+        aug = ca.Function("gaitopt_ode", [x, p], [model.rhs(x, p), quad])
+        aug = compiled(aug, flags="-O1") if compile else aug
+        xm, pm = ca.MX.sym("x", model.n_states), ca.MX.sym("p", model.layout.size)
+        ode, qd = aug(xm, pm)
+        self._dae = {"x": xm, "p": pm, "ode": ode, "quad": qd}
+        e = ca.MX.sym("e", 2)
+        self._aug_rhs = ca.Function("aug_rhs", [ca.vertcat(xm, e), pm], [ca.vertcat(ode, qd)])
+        self._cache: dict[tuple, ca.Function] = {}
+
+    def _chunk_function(self, dt: float, m: int) -> ca.Function:
+        key = (dt, m)
+        if key not in self._cache:
+            if self.method == "cvodes":
+                opts = {"reltol": self.rtol, "abstol": self.atol, "max_num_steps": 200000,
+                        "linear_multistep_method": "adams",
+                        "nonlinear_solver_iteration": "functional"}
+                grid = [dt * (k + 1) for k in range(m)]
+                self._cache[key] = ca.integrator("sim", "cvodes", self._dae, 0.0, grid, opts)
+            else:
+                n_x = self.model.n_states + 2
+                substeps = max(1, math.ceil(dt / self.rk4_step - 1e-9))
+                step = rk4_interval(self._aug_rhs, n_x, self.model.layout.size, substeps)
+                self._cache[key] = step.mapaccum(m)
+        return self._cache[key]
+
+    def run(self, x0: np.ndarray, p: np.ndarray, dt: float, n_samples: int,
+            chunk: int = 256, progress: ProgressCallback | None = None) -> np.ndarray:
+        """States (and the two energy quadratures) at t = 0, dt, ..., n_samples * dt.
+
+        Returns
+        -------
+        ndarray, shape (n_states + 2, n_samples + 1)
+        """
+        out = np.zeros((self.model.n_states + 2, n_samples + 1))
+        out[:-2, 0] = x0
+        done = 0
+        while done < n_samples:
+            m = min(chunk, n_samples - done)
+            F = self._chunk_function(dt, m)
+            xk = out[:-2, done]
+            try:
+                if self.method == "cvodes":
+                    res = F(x0=xk, p=p)
+                    xs = np.asarray(res["xf"])
+                    qs = np.asarray(res["qf"]) + out[-2:, done][:, None]
+                    block = np.vstack([xs, qs])
+                else:
+                    block = np.asarray(F(np.concatenate([xk, out[-2:, done]]), p, dt))
+            except RuntimeError as exc:
+                raise SimulationError(f"integration failed after t = {done * dt:.3f} s: "
+                                      f"{str(exc).splitlines()[-1]}") from None
+            if not np.all(np.isfinite(block)):
+                raise SimulationError(f"non-finite state after t = {done * dt:.3f} s")
+            out[:, done + 1: done + 1 + m] = block
+            done += m
+            if progress is not None:
+                progress(done * dt, n_samples * dt)
+        return out
+
+
+def evaluate_outputs(model: SwimmerModel, states: np.ndarray, p: np.ndarray) -> dict:
+    n = states.shape[1]
+    y = np.asarray(model.outputs.map(n)(states, np.tile(p[:, None], (1, n))))
+    return {name: y[s] for name, s in model.output_slices().items()}
+
+
+def sample_grid(frequency: float, duration: float, samples_per_cycle: int) -> tuple[float, int]:
+    """A uniform grid with a whole number of samples per cycle."""
+    dt = 1.0 / (frequency * samples_per_cycle) if frequency > 0 else 0.01
+    return dt, int(math.floor(duration / dt + 1e-9))
+
+
+def simulate_parameters(model: SwimmerModel, p: np.ndarray, x0: np.ndarray, duration: float,
+                        *, method: str = "cvodes", rtol: float = 1e-8, atol: float = 1e-10,
+                        rk4_step: float = 2.5e-3, samples_per_cycle: int = 64,
+                        joint_names: tuple[str, ...] = (),
+                        progress: ProgressCallback | None = None,
+                        simulator: Simulator | None = None) -> SimulationResult:
+    """Simulate the model with parameter vector p from state x0 (the library's core call)."""
+    frequency = float(model.layout.unpack(p)["frequency"][0])
+    dt, n = sample_grid(frequency, duration, samples_per_cycle)
+    sim = simulator or Simulator(model, method, rtol, atol, rk4_step)
+    traj = sim.run(x0, p, dt, n, progress=progress)
+    states = traj[:-2]
+    outputs = evaluate_outputs(model, states, p)
+    pts = np.asarray(model.geometry.map(n + 1)(states, np.tile(p[:, None], (1, n + 1))))
+    pts = pts.reshape(2, -1, n + 1, order="F")
+    return SimulationResult(
+        time=np.arange(n + 1) * dt, states=states, outputs=outputs,
+        units={o.name: o.unit for o in model.output_info},
+        labels={o.name: o.label for o in model.output_info},
+        work=traj[-2], dissipated=traj[-1], frequency=frequency,
+        joint_names=tuple(joint_names), parameters=p, integrator=sim.method,
+        samples_per_cycle=samples_per_cycle if frequency > 0 else 0, points=pts)
+
+
+def simulate(problem: Problem, progress: ProgressCallback | None = None,
+             method: str | None = None) -> SimulationResult:
+    """Simulate a validated problem with its own settings."""
+    model = build_model(Topology.of(problem.robot))
+    p = parameter_vector(problem, model)
+    settings = problem.simulation
+    x0 = initial_state(problem, model, p)
+    return simulate_parameters(
+        model, p, x0, settings.duration, method=method or settings.integrator,
+        rtol=settings.rtol, atol=settings.atol, rk4_step=settings.rk4_step,
+        samples_per_cycle=settings.samples_per_cycle,
+        joint_names=tuple(problem.robot.joint_names()), progress=progress)
+
+
+def summary(problem: Problem, result: SimulationResult) -> dict[str, object]:
+    out = result.summary(problem.simulation.average_cycles)
+    out["problem"] = problem.raw
+    out["problem_file"] = problem.path
+    out["robot"] = problem.robot.model_dump(mode="json")
+    out["gaitopt_version"] = __version__
+    return out
+
+
+def dumps(data: dict) -> str:
+    return json.dumps(data, indent=2, sort_keys=False, default=float)
