@@ -15,6 +15,7 @@ the field and the problem.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import math
 from pathlib import Path
@@ -36,6 +37,14 @@ class ProblemError(ValueError):
     """Bad input: a malformed file, an unknown key, a missing field, a non-physical value."""
 
 
+class _FieldError(ValueError):
+    """A model validator's error about one of the model's fields (appended to the location)."""
+
+    def __init__(self, field: str, message: str) -> None:
+        super().__init__(message)
+        self.field = field
+
+
 # --------------------------------------------------------------------------- SI quantities
 def _si(unit: str, **constraints: Any) -> Any:
     """A float field in SI ``unit`` that also accepts ``{value, unit, source, note}``."""
@@ -54,7 +63,14 @@ def _si(unit: str, **constraints: Any) -> Any:
                                  "values only and does not convert)")
             raw = raw["value"]
         if isinstance(raw, bool) or not isinstance(raw, (int, float)):
-            raise ValueError(f"expected a number in {unit}, got {raw!r}")
+            hint = ""
+            if isinstance(raw, str):
+                with contextlib.suppress(ValueError):
+                    float(raw)
+                    hint = (" (YAML reads this as text: write a decimal point and a signed "
+                            "exponent, e.g. 1.0e-3)")
+            what = "a number" if unit == "1" else f"a number in {unit}"
+            raise ValueError(f"expected {what}, got {raw!r}{hint}")
         if not math.isfinite(raw):
             raise ValueError(f"expected a finite number, got {raw!r}")
         return float(raw)
@@ -135,8 +151,8 @@ class Fins(Frozen):
 def _check_on_link(link: Any, what: str) -> None:
     for name in ("com_offset", "centroid_offset"):
         if getattr(link, name) > link.length:
-            raise ValueError(f"{name} {getattr(link, name)} m lies beyond the {what}'s "
-                             f"length {link.length} m")
+            raise _FieldError(name, f"{getattr(link, name)} m lies beyond the {what}'s "
+                                    f"length {link.length} m")
 
 
 class Hydrodynamics(Frozen):
@@ -179,9 +195,10 @@ class Robot(Frozen):
         if self.hydrodynamics.added_mass:
             links = [self.head, *self.body] + ([self.fins] if self.fins else [])
             if any(link.span is None for link in links):
-                raise ValueError("hydrodynamics.added_mass needs a 'span' on every link")
+                raise _FieldError("hydrodynamics.added_mass", "needs a 'span' on every link")
         if self.fins is not None and self.fins.hinge_offset > self.head.length:
-            raise ValueError("fins.hinge_offset lies beyond the head's length")
+            raise _FieldError("fins.hinge_offset", f"{self.fins.hinge_offset} m lies beyond "
+                                                   f"the head's length {self.head.length} m")
         return self
 
     @property
@@ -220,8 +237,8 @@ class CPGConstants(Frozen):
     @model_validator(mode="after")
     def _drive_range(self) -> "CPGConstants":
         if self.drive_low >= self.drive_high:
-            raise ValueError(f"drive_low {self.drive_low} must be below drive_high "
-                             f"{self.drive_high}")
+            raise _FieldError("drive_low", f"{self.drive_low} must be below drive_high "
+                                           f"{self.drive_high}")
         return self
 
     def frequency(self, drive: float) -> float:
@@ -311,9 +328,18 @@ class Problem(Frozen):
 
 
 # --------------------------------------------------------------------------- loading
-def _format(err: ValidationError, where: str) -> str:
+def _location(err: ValidationError) -> list[Any]:
+    """The first error's location, including the field a model validator named."""
     first = err.errors()[0]
-    loc = ".".join(str(part) for part in first["loc"]) or "(top level)"
+    cause = first.get("ctx", {}).get("error")
+    extra = cause.field.split(".") if isinstance(cause, _FieldError) else []
+    return [*first["loc"], *extra]
+
+
+def _format(err: ValidationError, where: str, prefix: str = "") -> str:
+    first = err.errors()[0]
+    loc = ".".join(str(part) for part in _location(err))
+    loc = prefix + loc if loc else prefix.rstrip(".") or "(top level)"
     kind = first["type"]
     if kind == "extra_forbidden":
         return f"{where}: {loc}: unknown key"
@@ -321,8 +347,11 @@ def _format(err: ValidationError, where: str) -> str:
         return f"{where}: {loc}: missing required field"
     msg = first["msg"].removeprefix("Value error, ")
     shown = first.get("input")
-    suffix = "" if isinstance(shown, (dict, list)) or shown is None else f" (got {shown!r})"
-    return f"{where}: {loc}: {msg}{suffix}"
+    if isinstance(shown, dict) and "value" in shown:  # a {value, unit, source} quantity
+        shown = shown["value"]
+    # value errors are gaitopt's own messages and already show the input where useful
+    hide = kind == "value_error" or isinstance(shown, (dict, list)) or shown is None
+    return f"{where}: {loc}: {msg}{'' if hide else f' (got {shown!r})'}"
 
 
 def _read_yaml(path: Path) -> dict[str, Any]:
@@ -330,6 +359,8 @@ def _read_yaml(path: Path) -> dict[str, Any]:
         raise ProblemError(f"{path}: file not found")
     try:
         data = yaml.safe_load(path.read_text())
+    except UnicodeDecodeError:
+        raise ProblemError(f"{path}: not a UTF-8 text file") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         line = f" at line {mark.line + 1}" if mark is not None else ""
@@ -363,7 +394,22 @@ def provenance(raw_robot: dict[str, Any], prefix: str = "") -> dict[str, str]:
     return found
 
 
-def load_robot(path: str | Path, overrides: dict[str, Any] | None = None) -> tuple[Robot, dict]:
+def _overridden(overrides: Any, loc: list[Any]) -> bool:
+    """Whether the value at ``loc`` (or a parent of it) was set by ``overrides``."""
+    node, merged = overrides, True  # mappings are merged into the robot file's, lists replace
+    for part in loc:
+        if isinstance(node, dict) and part in node:
+            node = node[part]
+        elif isinstance(node, list) and isinstance(part, int) and 0 <= part < len(node):
+            node, merged = node[part], False
+        else:
+            return not (merged and isinstance(node, dict))
+    return True
+
+
+def load_robot(path: str | Path, overrides: dict[str, Any] | None = None,
+               overrides_from: str | None = None) -> tuple[Robot, dict]:
+    """Read and validate a robot file; ``overrides`` (from file ``overrides_from``) merged in."""
     path = Path(path)
     raw = _read_yaml(path)
     if overrides:
@@ -371,6 +417,9 @@ def load_robot(path: str | Path, overrides: dict[str, Any] | None = None) -> tup
     try:
         return Robot.model_validate(raw), raw
     except ValidationError as err:
+        if overrides and _overridden(overrides, _location(err)):
+            raise ProblemError(_format(err, overrides_from or "(problem)",
+                                       prefix="robot_overrides.")) from None
         raise ProblemError(_format(err, str(path))) from None
 
 
@@ -405,7 +454,7 @@ def problem_from_dict(raw: dict[str, Any], where: str, base_dir: Path) -> Proble
     if not robot_path.is_file():
         raise ProblemError(f"{where}: robot: robot file '{spec.robot}' not found "
                            f"(looked at {robot_path})")
-    robot, _ = load_robot(robot_path, spec.robot_overrides)
+    robot, _ = load_robot(robot_path, spec.robot_overrides, where)
     _check_gait(spec, robot, where)
     name = spec.name or Path(where).stem
     return Problem(name=name, path=where, spec=spec, robot=robot, raw=copy.deepcopy(raw))

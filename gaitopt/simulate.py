@@ -197,6 +197,7 @@ class Simulator:
         if key not in self._cache:
             if self.method == "cvodes":
                 opts = {"reltol": self.rtol, "abstol": self.atol, "max_num_steps": 200000,
+                        "quad_err_con": True,
                         "linear_multistep_method": "adams",
                         "nonlinear_solver_iteration": "functional"}
                 grid = [dt * (k + 1) for k in range(m)]

@@ -123,10 +123,14 @@ class SwimmerModel:
         tau = ca.mtimes(M[ip, iq], ddq) + ca.mtimes(M[ip, ip], ddphi) - rest[ip]
         self.inverse = ca.Function("inverse", [s, ds, ddphi, p], [ddq, tau],
                                    ["s", "ds", "ddphi", "p"], ["ddq", "tau"])
-        tau_in = ca.SX.sym("tau", nj)
-        generalised = ca.vertcat(ca.SX.zeros(3), tau_in)
-        self.forward_full = ca.Function("forward_full", [s, ds, tau_in, p],
-                                        [ca.solve(M, rest + generalised)],
+        # Full dynamics: every coordinate free, joints driven by torques. The mass matrix is
+        # factorised numerically (LAPACK QR with pivoting), not by symbolic elimination.
+        terms = ca.Function("terms", [s, ds, p], [M, rest])
+        sm, dsm, pm = ca.MX.sym("s", 3 + nj), ca.MX.sym("ds", 3 + nj), ca.MX.sym("p", p.numel())
+        tau_in = ca.MX.sym("tau", nj)
+        M_m, rest_m = terms(sm, dsm, pm)
+        dds = ca.solve(M_m, rest_m + ca.vertcat(ca.MX.zeros(3), tau_in), "lapackqr")
+        self.forward_full = ca.Function("forward_full", [sm, dsm, tau_in, pm], [dds],
                                         ["s", "ds", "tau", "p"], ["dds"])
 
         com = sum(link.mass * link.com for link in links) / sum(link.mass for link in links)

@@ -1,0 +1,39 @@
+"""Shared helpers: problems derived from the shipped ones by deep-merged overrides."""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+import matplotlib
+import pytest
+import yaml
+
+matplotlib.use("Agg")
+
+ROOT = Path(__file__).resolve().parents[1]
+PROBLEMS = ROOT / "problems"
+
+
+def _merge(base: dict, extra: dict) -> dict:
+    out = copy.deepcopy(base)
+    for key, value in extra.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def make_problem(base: str = "paper_fig5.yaml", **overrides):
+    """A validated problem: a shipped problem file with nested overrides merged in."""
+    from gaitopt.problem import problem_from_dict
+
+    raw = yaml.safe_load((PROBLEMS / base).read_text())
+    raw = _merge(raw, overrides)
+    return problem_from_dict(raw, f"{base} (test variant)", PROBLEMS)
+
+
+@pytest.fixture
+def problem_factory():
+    return make_problem
