@@ -420,7 +420,8 @@ def load_robot(path: str | Path, overrides: dict[str, Any] | None = None,
         if overrides and _overridden(overrides, _location(err)):
             raise ProblemError(_format(err, overrides_from or "(problem)",
                                        prefix="robot_overrides.")) from None
-        raise ProblemError(_format(err, str(path))) from None
+        applied = " (after robot_overrides)" if overrides else ""
+        raise ProblemError(_format(err, str(path)) + applied) from None
 
 
 def _check_gait(problem: ProblemSpec, robot: Robot, where: str) -> None:

@@ -155,15 +155,17 @@ def test_inverse_dynamics_agrees_with_the_full_forward_dynamics():
 def test_torques_replayed_open_loop_reproduce_the_prescribed_joint_motion():
     """Independent path: integrate the full dynamics driven by the recorded torques.
 
-    The torques of a reduced simulation are interpolated (cubic, 256 samples per cycle:
-    interpolation error ~ (h w)^4 / 384 ~ 1e-9 relative) and drive all 3 + n_j coordinates.
-    The joints are free, so any error in tau would show as drift of phi.
+    The torques of a reduced simulation are interpolated (cubic spline) and drive all 3 + n_j
+    coordinates; the joints are free, so an error in tau shows as drift of phi. The residual
+    is the interpolation of tau: measured max |dphi| over 1.5 s was 1.1e-3, 2.4e-5 and
+    4.3e-6 rad at 128, 256 and 512 samples per cycle. At 512 we allow 2e-5 rad; a torque
+    1 % off (e.g. a dropped Coriolis term) drifts by more than 1e-3 rad.
     """
     scipy = pytest.importorskip("scipy")
     from scipy.integrate import solve_ivp
     from scipy.interpolate import CubicSpline
 
-    problem = make_problem(simulation={"duration": 1.5, "samples_per_cycle": 256, **FINE})
+    problem = make_problem(simulation={"duration": 1.5, "samples_per_cycle": 512, **FINE})
     model = build_model(Topology.of(problem.robot))
     p = parameter_vector(problem, model)
     ref = simulate(problem)
@@ -183,8 +185,14 @@ def test_torques_replayed_open_loop_reproduce_the_prescribed_joint_motion():
     assert sol.success
     phi = sol.y[3: 3 + nj]
     assert np.max(np.abs(ref.outputs["phi"])) > 0.1
-    assert np.max(np.abs(phi - ref.outputs["phi"])) < 1e-5      # rad, vs amplitudes ~0.3 rad
-    assert np.max(np.abs(sol.y[0] - ref["X"])) < 1e-5
+    assert np.max(np.abs(phi - ref.outputs["phi"])) < 2e-5      # rad, vs amplitudes ~0.3 rad
+    assert np.max(np.abs(sol.y[0] - ref["X"])) < 2e-5           # m
+    # the check has teeth: torques 1 % too small drift visibly
+    weak = CubicSpline(ref.time, 0.99 * tau_gen.T)
+    off = solve_ivp(lambda t, y: np.concatenate([y[3 + nj:], np.asarray(model.forward_full(
+        y[: 3 + nj], y[3 + nj:], weak(t), p)).ravel()]), (0, ref.time[-1]), y0,
+        t_eval=ref.time, rtol=1e-8, atol=1e-10)
+    assert np.max(np.abs(off.y[3: 3 + nj] - ref.outputs["phi"])) > 1e-3
 
 
 def test_smoothing_epsilon_does_not_change_the_speed():

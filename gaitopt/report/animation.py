@@ -1,0 +1,215 @@
+"""Animation of the robot swimming, as GIF (Pillow) or MP4 (ffmpeg).
+
+The view has equal aspect (the body is not distorted) and a fixed width of about two and a
+half body lengths. When the whole motion fits in it the view stays put; otherwise the camera
+follows the hinge J1, keeping the head in the right part of the frame, and stops at the ends
+of the path. The path traced by J1 is drawn dashed behind the robot.
+"""
+
+from __future__ import annotations
+
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+from matplotlib.animation import AbstractMovieWriter, FFMpegWriter, PillowWriter
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.lines import Line2D
+    from matplotlib.text import Text
+
+    from ..simulate import SimulationResult
+
+DPI = 100
+FIG_WIDTH = 8.0          # inches
+VIEW_LENGTHS = 2.5       # width of the view, in body lengths
+HEAD_AT = 0.7            # where the followed hinge sits across the view, 0 = left, 1 = right
+
+
+@dataclass(frozen=True)
+class _Layout:
+    """Which drawing points (second axis of ``result.points``) make up which part."""
+
+    n_body: int
+    has_fins: bool
+
+    @classmethod
+    def of(cls, result: SimulationResult) -> "_Layout":
+        has_fins = "fins" in result.joint_names
+        layout = cls(len(result.joint_names) - (1 if has_fins else 0), has_fins)
+        expected = 2 + layout.n_body + (2 if has_fins else 0)
+        if result.points.shape[:2] != (2, expected):
+            raise ValueError(f"result.points has shape {result.points.shape}; expected "
+                             f"(2, {expected}, n_samples) for joints {result.joint_names}")
+        return layout
+
+    @property
+    def body(self) -> slice:
+        """J1 hinge, then the successive joints to the tail tip."""
+        return slice(1, 2 + self.n_body)
+
+
+@dataclass
+class _Artists:
+    head: Line2D
+    body: Line2D
+    fins: Line2D | None
+    path: Line2D
+    clock: Text
+
+
+def frame_indices(time: np.ndarray, fps: float, speedup: float = 1.0,
+                  max_seconds: float | None = None) -> np.ndarray:
+    """Sample indices, one per frame, nearest to the frame times.
+
+    Frame k shows simulated time ``time[0] + k * speedup / fps``, so the animation plays
+    ``speedup`` times faster than real time.
+
+    Parameters
+    ----------
+    time : ndarray, shape (n_samples,)
+        Increasing sample times [s].
+    fps : float
+        Frames per second of the animation.
+    speedup : float, optional
+        Simulated seconds per second of animation.
+    max_seconds : float, optional
+        Animate at most this much simulated time from the start [s]; all of it if None.
+
+    Returns
+    -------
+    ndarray of int, shape (n_frames,)
+        May repeat an index when the samples are sparser than the frames.
+    """
+    if fps <= 0 or speedup <= 0:
+        raise ValueError(f"fps and speedup must be positive (got {fps}, {speedup})")
+    if max_seconds is not None and max_seconds <= 0:
+        raise ValueError(f"max_seconds must be positive (got {max_seconds})")
+    end = time[-1] if max_seconds is None else min(time[-1], time[0] + max_seconds)
+    n_frames = int(np.floor((end - time[0]) * fps / speedup + 1e-9)) + 1
+    frame_times = time[0] + np.arange(n_frames) * speedup / fps
+    index = np.interp(frame_times, time, np.arange(time.size))
+    return np.rint(index).astype(int)
+
+
+def _writer(path: Path, fps: float) -> AbstractMovieWriter:
+    """The movie writer for the file's suffix."""
+    suffix = path.suffix.lower()
+    if suffix == ".gif":
+        return PillowWriter(fps=fps)
+    if suffix == ".mp4":
+        if shutil.which("ffmpeg") is None:
+            raise ValueError(f"{path}: writing MP4 needs ffmpeg, which is not on PATH; "
+                             "install it or write a .gif instead")
+        return FFMpegWriter(fps=fps, codec="h264", extra_args=["-pix_fmt", "yuv420p"])
+    raise ValueError(f"{path}: unsupported animation format '{path.suffix}' "
+                     "(valid: .gif, .mp4 with ffmpeg)")
+
+
+def _view(points: np.ndarray, layout: _Layout) -> tuple[np.ndarray, float, tuple]:
+    """Left x-limit per frame, the view width and the fixed z-limits.
+
+    Parameters
+    ----------
+    points : ndarray, shape (2, n_points, n_frames)
+    layout : _Layout
+    """
+    x, z = points
+    chain = points[:, : 2 + layout.n_body, 0]          # head tip to tail tip
+    length = float(np.sum(np.hypot(*np.diff(chain, axis=1))))
+    width = VIEW_LENGTHS * length
+    margin = 0.1 * width
+    lo, hi = x.min() - margin, x.max() + margin
+    if hi - lo <= width:                       # everything fits: a still view
+        left = np.full(x.shape[1], 0.5 * (lo + hi - width))
+    else:                                      # follow J1, stopping at the ends of the path
+        left = np.clip(x[1] - HEAD_AT * width, lo, hi - width)
+    z_mid = 0.5 * (z.min() + z.max())
+    half = max(0.5 * np.ptp(z) + margin, 0.15 * width)
+    return left, width, (z_mid - half, z_mid + half)
+
+
+def _draw(ax: Axes, layout: _Layout) -> _Artists:
+    """The robot's artists, empty until updated."""
+    ax.set_aspect("equal", adjustable="box")
+    ax.set_xlabel("$x$ [m]")
+    ax.set_ylabel("$z$ [m]")
+    ax.grid(True, alpha=0.3)
+    path, = ax.plot([], [], ls="--", lw=1.0, color="0.5", label="path of J1")
+    body, = ax.plot([], [], "-o", lw=3.0, ms=3.5, color="C0", solid_capstyle="round")
+    head, = ax.plot([], [], "-", lw=7.0, color="C0", solid_capstyle="round")
+    fins = None
+    if layout.has_fins:
+        fins, = ax.plot([], [], "-", lw=2.5, color="C1", solid_capstyle="round", label="fins")
+    clock = ax.text(0.01, 0.97, "", transform=ax.transAxes, ha="left", va="top",
+                    family="monospace")
+    ax.legend(loc="upper right", fontsize="small")
+    return _Artists(head, body, fins, path, clock)
+
+
+def _update(art: _Artists, layout: _Layout, points: np.ndarray, hinge: np.ndarray,
+            k: int, t: float) -> None:
+    """Move the artists to frame k (time t)."""
+    x, z = points[0, :, k], points[1, :, k]
+    art.head.set_data(x[:2], z[:2])
+    art.body.set_data(x[layout.body], z[layout.body])
+    if art.fins is not None:
+        art.fins.set_data(x[-2:], z[-2:])
+    art.path.set_data(hinge[0, : k + 1], hinge[1, : k + 1])
+    art.clock.set_text(f"t = {t:.2f} s")
+
+
+def animate(result: SimulationResult, path: str | Path, fps: float = 25,
+            speedup: float = 1.0, max_seconds: float | None = None) -> Path:
+    """Write an animation of the robot swimming.
+
+    Parameters
+    ----------
+    result : SimulationResult
+        A simulation with drawing points (``result.points``).
+    path : str or Path
+        Output file: ``.gif`` (Pillow, always available) or ``.mp4`` (needs ffmpeg).
+    fps : float, optional
+        Frames per second of the animation.
+    speedup : float, optional
+        Simulated seconds per second of animation (2 plays twice as fast as real time).
+    max_seconds : float, optional
+        Animate at most this much simulated time from the start [s]; all of it if None.
+
+    Returns
+    -------
+    Path
+        The file written.
+
+    Raises
+    ------
+    ValueError
+        An unsupported suffix, MP4 without ffmpeg, or non-positive fps, speedup, max_seconds.
+    """
+    path = Path(path)
+    writer = _writer(path, fps)
+    index = frame_indices(result.time, fps, speedup, max_seconds)
+    layout = _Layout.of(result)
+    points = result.points[:, :, index]
+    hinge = points[:, 1, :]
+    left, width, zlim = _view(points, layout)
+
+    height = FIG_WIDTH * (zlim[1] - zlim[0]) / width
+    fig = Figure(figsize=(FIG_WIDTH, height + 0.9), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    art = _draw(ax, layout)
+    ax.set_ylim(*zlim)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with writer.saving(fig, str(path), dpi=DPI):
+        for k, i in enumerate(index):
+            ax.set_xlim(left[k], left[k] + width)
+            _update(art, layout, points, hinge, k, float(result.time[i]))
+            writer.grab_frame()
+    fig.clear()
+    return path

@@ -1,0 +1,318 @@
+"""Bad input: every malformed or non-physical problem gives one clear line and exit code 2.
+
+Each case is a small edit of the shipped problem (problems/paper_fig5.yaml) and robot file
+(problems/robots/ding2011_estimated.yaml), written into ``tmp_path`` with the robot path
+relative to the problem file, then run through ``gaitopt simulate``.
+"""
+
+from __future__ import annotations
+
+import copy
+import shutil
+import sys
+import types
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import pytest
+import yaml
+
+from gaitopt.cli import main
+from gaitopt.problem import load_problem
+
+ROOT = Path(__file__).resolve().parents[1]
+PROBLEM = ROOT / "problems" / "paper_fig5.yaml"
+ROBOT = ROOT / "problems" / "robots" / "ding2011_estimated.yaml"
+ROBOT_REL = "robots/ding2011_estimated.yaml"
+PROBLEM_NAME = "problem.yaml"
+
+Edit = Callable[[dict], Any]
+
+
+# --------------------------------------------------------------------------- edits
+def _walk(data: Any, path: str) -> tuple[Any, Any]:
+    *parents, last = [int(p) if p.isdigit() else p for p in path.split(".")]
+    for part in parents:
+        data = data[part]
+    return data, last
+
+
+def set_(path: str, value: Any) -> Edit:
+    """Set the value at a dotted path (list indices as numbers), creating nothing else."""
+
+    def edit(data: dict) -> None:
+        parent, last = _walk(data, path)
+        parent[last] = value
+
+    return edit
+
+
+def del_(path: str) -> Edit:
+    def edit(data: dict) -> None:
+        parent, last = _walk(data, path)
+        del parent[last]
+
+    return edit
+
+
+def both(*edits: Edit) -> Edit:
+    def edit(data: dict) -> None:
+        for one in edits:
+            one(data)
+
+    return edit
+
+
+@dataclass
+class Case:
+    id: str
+    expect: tuple[str, ...]  # substrings of the message: the file, the field path, the problem
+    problem: Edit | None = None  # edits of the problem mapping
+    robot: Edit | None = None  # edits of the robot mapping
+    problem_text: str | bytes | None = None  # raw problem file instead
+    robot_text: str | None = None  # raw robot file instead
+    run_path: str = PROBLEM_NAME  # what to pass to `gaitopt simulate`, relative to tmp_path
+    extra: dict = field(default_factory=dict)
+
+
+P, R = PROBLEM_NAME, "ding2011_estimated.yaml"  # the file each message must name
+
+CASES = [
+    # ---- files and YAML
+    Case("problem-not-found", (f"missing.yaml", "file not found"), run_path="missing.yaml"),
+    Case("problem-is-a-folder", ("robots", "file not found"), run_path="robots"),
+    Case("malformed-yaml-unclosed-bracket", (P, "malformed YAML", "line 2"),
+         problem_text="name: x\ngait: {drive: [1, 2\n"),
+    Case("malformed-yaml-mapping-in-scalar", (P, "malformed YAML", "line 1"),
+         problem_text="gait: drive: 5\n"),
+    Case("malformed-robot-yaml", (R, "malformed YAML"), robot_text="head: [\n"),
+    Case("not-utf8", (P, "UTF-8"), problem_text=b"name: \xff\xfe caf\xe9\n"),
+    Case("top-level-list", (P, "expected a mapping at the top level"),
+         problem_text="- robot\n- gait\n"),
+    Case("top-level-scalar", (P, "expected a mapping at the top level"),
+         problem_text="just a string\n"),
+    Case("empty-file", (P, "expected a mapping at the top level"), problem_text=""),
+    Case("robot-top-level-list", (R, "expected a mapping at the top level"),
+         robot_text="- head\n- body\n"),
+    Case("robot-file-missing", (P, "robot:", "nope.yaml", "not found"),
+         problem=set_("robot", "robots/nope.yaml")),
+    Case("robot-file-is-a-folder", (P, "robot:", "not found"), problem=set_("robot", "robots")),
+    # ---- unknown keys
+    Case("unknown-top-level-key", (P, "gaits: unknown key"), problem=set_("gaits", {})),
+    Case("unknown-nested-key", (P, "gait.drve: unknown key"), problem=set_("gait.drve", 5)),
+    Case("unknown-nested-key-deep", (P, "simulation.initial.speed: unknown key"),
+         problem=set_("simulation.initial", {"speed": [0, 0, 0]})),
+    Case("unknown-robot-key", (R, "head.mas: unknown key"), robot=set_("head.mas", 2.4)),
+    Case("unknown-robot-key-in-list", (R, "body.2.lenght: unknown key"),
+         robot=set_("body.2.lenght", 0.08)),
+    Case("unknown-quantity-key", (R, "head.mass", "unknown key", "unti"),
+         robot=set_("head.mass", {"value": 2.4, "unti": "kg"})),
+    Case("quantity-without-value", (R, "head.mass", "needs 'value'"),
+         robot=set_("head.mass", {"unit": "kg", "source": "guess"})),
+    # ---- missing fields
+    Case("missing-gait", (P, "gait: missing required field"), problem=del_("gait")),
+    Case("missing-robot-path", (P, "robot: missing required field"), problem=del_("robot")),
+    Case("missing-drive-left", (P, "gait.drive.left: missing required field"),
+         problem=del_("gait.drive.left")),
+    Case("missing-robot-field", (R, "head.mass: missing required field"),
+         robot=del_("head.mass")),
+    Case("missing-body-link-field", (R, "body.3.inertia: missing required field"),
+         robot=del_("body.3.inertia")),
+    # ---- wrong types
+    Case("string-for-number", (P, "gait.drive.left", "expected a number", "'fast'"),
+         problem=set_("gait.drive.left", "fast")),
+    Case("string-for-number-robot", (R, "body.0.mass", "expected a number in kg", "'heavy'"),
+         robot=set_("body.0.mass", {"value": "heavy", "unit": "kg"})),
+    Case("bool-for-number", (P, "simulation.duration", "expected a number in s", "True"),
+         problem=set_("simulation.duration", True)),
+    Case("yaml-1.1-exponent-is-a-string", (R, "hydrodynamics.smoothing_speed", "decimal point"),
+         robot_text=ROBOT.read_text().replace("{value: 0.001, unit: m/s", "{value: 1e-3, unit: m/s")),
+    Case("nan-for-number", (P, "gait.drive.left", "finite"),
+         problem_text=None, problem=set_("gait.drive.left", float("nan"))),
+    Case("string-for-integer", (P, "simulation.samples_per_cycle", "valid integer", "'many'"),
+         problem=set_("simulation.samples_per_cycle", "many")),
+    Case("string-for-list", (P, "gait.phase_lags", "valid list", "'0.5, 0.5, 0.5'"),
+         problem=set_("gait.phase_lags", "0.5, 0.5, 0.5")),
+    Case("list-of-wrong-type", (P, "gait.phase_lags.1", "expected a number in rad", "'x'"),
+         problem=set_("gait.phase_lags", [0.5, "x", 0.5])),
+    Case("number-for-list", (R, "body", "valid list"), robot=set_("body", 4)),
+    Case("number-for-mapping", (P, "gait", "valid dictionary", "(got 5)"),
+         problem=set_("gait", 5)),
+    Case("list-for-mapping", (P, "gait.drive", "valid dictionary"),
+         problem=set_("gait.drive", [5, 5])),
+    Case("number-for-path", (P, "robot", "valid string"), problem=set_("robot", 5)),
+    Case("tuple-of-wrong-length", (P, "simulation.initial.position", "missing"),
+         problem=set_("simulation.initial", {"position": [0.0, 0.0]})),
+    # ---- non-physical values
+    Case("negative-mass", (R, "head.mass", "greater than 0", "-2.4"),
+         robot=set_("head.mass", -2.4)),
+    Case("negative-mass-as-quantity", (R, "head.mass", "greater than 0", "-2.4"),
+         robot=set_("head.mass.value", -2.4)),
+    Case("zero-length", (R, "body.1.length", "greater than 0", "got 0"),
+         robot=set_("body.1.length.value", 0)),
+    Case("negative-area", (R, "body.2.normal_area", "greater than or equal to 0", "-0.006"),
+         robot=set_("body.2.normal_area.value", -0.006)),
+    Case("negative-inertia", (R, "fins.inertia", "greater than 0"),
+         robot=set_("fins.inertia", -1e-5)),
+    Case("com-offset-beyond-link", (R, "body.3.com_offset", "beyond", "0.15"),
+         robot=set_("body.3.com_offset.value", 0.2)),
+    Case("centroid-offset-beyond-head", (R, "head.centroid_offset", "beyond", "0.32"),
+         robot=set_("head.centroid_offset.value", 0.5)),
+    Case("fin-hinge-beyond-head", (R, "fins.hinge_offset", "beyond", "0.32"),
+         robot=set_("fins.hinge_offset.value", 0.4)),
+    Case("friction-ratio-above-one", (R, "hydrodynamics.friction_ratio", "less than or equal to 1"),
+         robot=set_("hydrodynamics.friction_ratio.value", 1.5)),
+    Case("empty-body", (R, "body", "at least 1"), robot=set_("body", [])),
+    Case("added-mass-without-span", (R, "hydrodynamics.added_mass", "span"),
+         robot=both(set_("hydrodynamics.added_mass", True), del_("body.1.span"))),
+    Case("fin-count-three", (R, "fins.count", "1 or 2", "got 3"), robot=set_("fins.count", 3)),
+    # ---- units
+    Case("wrong-unit-cm", (R, "head.length", "unit 'cm'", "expected 'm'"),
+         robot=set_("head.length", {"value": 30, "unit": "cm"})),
+    Case("wrong-unit-in-problem", (P, "simulation.duration", "unit 'ms'", "expected 's'"),
+         problem=set_("simulation.duration", {"value": 10000, "unit": "ms"})),
+    # ---- the gait against the CPG and the robot
+    Case("negative-drive", (P, "gait.drive.left", "greater than or equal to 0", "-1"),
+         problem=set_("gait.drive.left", -1)),
+    Case("drive-above-drive-high", (P, "gait.drive.right", "above cpg.drive_high", "6"),
+         problem=set_("gait.drive.right", 6)),
+    Case("drive-low-equals-drive-high", (P, "cpg.drive_low", "below drive_high"),
+         problem=set_("cpg.drive_low", 5)),
+    Case("drive-low-above-drive-high", (P, "cpg.drive_low", "below drive_high"),
+         problem=both(set_("cpg.drive_low", 4), set_("cpg.drive_high", 2))),
+    Case("too-few-phase-lags", (P, "gait.phase_lags", "2 values", "3 body joint pairs"),
+         problem=set_("gait.phase_lags", [0.5, 0.5])),
+    Case("too-many-phase-lags", (P, "gait.phase_lags", "5 values"),
+         problem=set_("gait.phase_lags", [0.5] * 5)),
+    Case("wrong-number-of-amplitudes", (P, "gait.amplitudes", "3 values", "5 joints"),
+         problem=set_("gait.amplitudes", [0.2, 0.2, 0.2])),
+    Case("negative-amplitude", (P, "gait.amplitudes.4", "greater than or equal to 0"),
+         problem=set_("gait.amplitudes", [0.2, 0.2, 0.2, 0.2, -0.2])),
+    Case("wrong-number-of-amplitude-scales", (P, "cpg.amplitude_scales", "4 values", "5 joints"),
+         problem=set_("cpg.amplitude_scales", [1, 1, 1, 1])),
+    Case("angle-of-attack-without-fins", (P, "gait.angle_of_attack", "no fins"),
+         problem=both(set_("gait.angle_of_attack", 0.1),
+                      set_("cpg.amplitude_scales", [0.25, 0.3, 0.35, 0.45])),
+         robot=del_("fins")),
+    Case("zero-frequency", (P, "gait.frequency", "greater than 0"),
+         problem=set_("gait.frequency", 0)),
+    # ---- unknown names (the message lists the valid ones)
+    Case("unknown-integrator", (P, "simulation.integrator", "'cvodes'", "'rk4'", "'euler'"),
+         problem=set_("simulation.integrator", "euler")),
+    Case("unknown-mode", (P, "mode", "'dolphin'", "'fish'"), problem=set_("mode", "fish")),
+    # ---- robot_overrides: blamed on the problem file when the override is the bad value
+    Case("override-negative-mass", (P, "robot_overrides.head.mass", "greater than 0", "-1"),
+         problem=set_("robot_overrides", {"head": {"mass": -1}})),
+    Case("override-negative-mass-in-list", (P, "robot_overrides.body.0.mass", "greater than 0"),
+         problem=set_("robot_overrides",
+                      {"body": [{**yaml.safe_load(ROBOT.read_text())["body"][0], "mass": -1}]})),
+    Case("override-unknown-key", (P, "robot_overrides.head.mas: unknown key"),
+         problem=set_("robot_overrides", {"head": {"mas": 1}})),
+    Case("override-wrong-type", (P, "robot_overrides.body", "valid list"),
+         problem=set_("robot_overrides", {"body": {"mass": 1}})),
+    Case("override-not-a-mapping", (P, "robot_overrides", "valid dictionary"),
+         problem=set_("robot_overrides", [1, 2])),
+    Case("override-breaks-robot-file-value",
+         (R, "head.com_offset", "beyond", "0.1", "after robot_overrides"),
+         problem=set_("robot_overrides", {"head": {"length": 0.1}})),
+]
+
+
+# --------------------------------------------------------------------------- helpers
+def write_files(tmp_path: Path, case: Case | None = None) -> Path:
+    """The shipped problem and robot, edited by ``case``, in tmp_path; the problem's path."""
+    robots = tmp_path / "robots"
+    robots.mkdir()
+    robot_file = robots / ROBOT.name
+    if case is not None and case.robot_text is not None:
+        robot_file.write_text(case.robot_text)
+    elif case is not None and case.robot is not None:
+        robot = yaml.safe_load(ROBOT.read_text())
+        case.robot(robot)
+        robot_file.write_text(yaml.safe_dump(robot, sort_keys=False))
+    else:
+        shutil.copy(ROBOT, robot_file)
+
+    problem_file = tmp_path / PROBLEM_NAME
+    text = case.problem_text if case is not None else None
+    if isinstance(text, bytes):
+        problem_file.write_bytes(text)
+    elif text is not None:
+        problem_file.write_text(text)
+    else:
+        problem = yaml.safe_load(PROBLEM.read_text())
+        problem["robot"] = ROBOT_REL
+        if case is not None and case.problem is not None:
+            problem = copy.deepcopy(problem)
+            case.problem(problem)
+        problem_file.write_text(yaml.safe_dump(problem, sort_keys=False))
+    return problem_file
+
+
+def _must_not_run(*args: Any, **kwargs: Any) -> None:
+    raise AssertionError("bad input reached the simulation or the figures")
+
+
+@pytest.fixture
+def no_simulation(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Fail loudly if bad input gets past validation (and keep the figure code out of it)."""
+    import gaitopt.simulate
+
+    monkeypatch.setattr(gaitopt.simulate, "simulate", _must_not_run)
+    figures = types.ModuleType("gaitopt.report.figures")
+    figures.simulation_figures = _must_not_run  # type: ignore[attr-defined]
+    monkeypatch.setitem(sys.modules, "gaitopt.report.figures", figures)
+
+
+# --------------------------------------------------------------------------- tests
+def test_valid_problem_loads_and_unwraps_quantities(tmp_path: Path) -> None:
+    problem = load_problem(write_files(tmp_path))  # the untouched copy: every case's baseline
+    assert problem.name == "paper_fig5"
+    robot = problem.robot
+    assert robot.head.mass == 2.4 and isinstance(robot.head.mass, float)
+    assert robot.head.length == 0.32
+    assert robot.water_density == 1000.0
+    assert [link.length for link in robot.body] == [0.08, 0.08, 0.08, 0.15]
+    assert robot.fins is not None and robot.fins.count == 2 and robot.fins.area == 0.007
+    assert robot.servos.stall_torque == 2.4
+    assert problem.gait.drive.left == problem.gait.drive.right == 5.0
+    assert problem.cpg.amplitude_scales == [0.25, 0.3, 0.35, 0.45, 0.3]
+    assert problem.simulation.integrator == "cvodes"
+    assert load_problem(PROBLEM).robot == robot  # the shipped files themselves
+
+
+@pytest.mark.parametrize("case", CASES, ids=[case.id for case in CASES])
+def test_bad_input_is_one_clear_line(case: Case, tmp_path: Path,
+                                     capsys: pytest.CaptureFixture[str],
+                                     no_simulation: None) -> None:
+    write_files(tmp_path, case)
+    before = sorted(p.name for p in tmp_path.iterdir())
+    out_dir = tmp_path / "out"
+
+    code = main(["simulate", str(tmp_path / case.run_path), "--out", str(out_dir), "--quiet"])
+
+    captured = capsys.readouterr()
+    err = captured.err
+    assert code == 2, err
+    assert captured.out == ""
+    assert "Traceback" not in err
+    assert err.endswith("\n") and err.count("\n") == 1, f"not one line: {err!r}"
+    line = err.rstrip("\n")
+    assert line.strip() == line and line, f"empty or padded: {err!r}"
+    assert line.startswith("gaitopt: error: "), line
+    for part in case.expect:
+        assert part in line, f"{part!r} not in {line!r}"
+    assert not out_dir.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == before  # no staged folder left behind
+
+
+def test_cases_are_bad_only_because_of_their_edit(tmp_path: Path) -> None:
+    """Sanity: the edits address real fields (a typo in a path would raise here, not pass)."""
+    problem = yaml.safe_load(PROBLEM.read_text())
+    robot = yaml.safe_load(ROBOT.read_text())
+    for case in CASES:
+        if case.problem is not None:
+            case.problem(copy.deepcopy(problem))
+        if case.robot is not None:
+            case.robot(copy.deepcopy(robot))
