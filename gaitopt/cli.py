@@ -74,10 +74,10 @@ def _stderr_console():
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     from .problem import load_problem
-    from .report.figures import simulation_figures
     from .simulate import SimulationError, dumps, simulate, summary
 
     problem = load_problem(args.problem)
+    from .report.figures import simulation_figures
     out = Path(args.out) if args.out else Path("results") / problem.name
     try:
         with progress_bar(f"simulating {problem.name}", not args.quiet) as update:

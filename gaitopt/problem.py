@@ -364,8 +364,12 @@ def _read_yaml(path: Path) -> dict[str, Any]:
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         line = f" at line {mark.line + 1}" if mark is not None else ""
-        raise ProblemError(f"{path}: malformed YAML{line}: "
-                           f"{getattr(exc, 'problem', None) or exc}") from None
+        problem = getattr(exc, "problem", None) or " ".join(str(exc).split())
+        start = getattr(exc, "context_mark", None)
+        if (getattr(exc, "context", None) and start is not None and mark is not None
+                and start.line != mark.line):
+            problem += f" ({exc.context} started at line {start.line + 1})"
+        raise ProblemError(f"{path}: malformed YAML{line}: {problem}") from None
     if not isinstance(data, dict):
         raise ProblemError(f"{path}: expected a mapping at the top level")
     return data

@@ -11,7 +11,7 @@ import copy
 import shutil
 import sys
 import types
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
@@ -73,20 +73,21 @@ class Case:
     problem_text: str | bytes | None = None  # raw problem file instead
     robot_text: str | None = None  # raw robot file instead
     run_path: str = PROBLEM_NAME  # what to pass to `gaitopt simulate`, relative to tmp_path
-    extra: dict = field(default_factory=dict)
 
 
 P, R = PROBLEM_NAME, "ding2011_estimated.yaml"  # the file each message must name
 
 CASES = [
     # ---- files and YAML
-    Case("problem-not-found", (f"missing.yaml", "file not found"), run_path="missing.yaml"),
+    Case("problem-not-found", ("missing.yaml", "file not found"), run_path="missing.yaml"),
     Case("problem-is-a-folder", ("robots", "file not found"), run_path="robots"),
-    Case("malformed-yaml-unclosed-bracket", (P, "malformed YAML", "line 2"),
+    Case("malformed-yaml-unclosed-bracket", (P, "malformed YAML", "started at line 2"),
          problem_text="name: x\ngait: {drive: [1, 2\n"),
     Case("malformed-yaml-mapping-in-scalar", (P, "malformed YAML", "line 1"),
          problem_text="gait: drive: 5\n"),
     Case("malformed-robot-yaml", (R, "malformed YAML"), robot_text="head: [\n"),
+    Case("malformed-yaml-control-character", (P, "malformed YAML", "special characters"),
+         problem_text="name: \"x\x07\"\n"),
     Case("not-utf8", (P, "UTF-8"), problem_text=b"name: \xff\xfe caf\xe9\n"),
     Case("top-level-list", (P, "expected a mapping at the top level"),
          problem_text="- robot\n- gait\n"),
@@ -129,7 +130,7 @@ CASES = [
     Case("yaml-1.1-exponent-is-a-string", (R, "hydrodynamics.smoothing_speed", "decimal point"),
          robot_text=ROBOT.read_text().replace("{value: 0.001, unit: m/s", "{value: 1e-3, unit: m/s")),
     Case("nan-for-number", (P, "gait.drive.left", "finite"),
-         problem_text=None, problem=set_("gait.drive.left", float("nan"))),
+         problem=set_("gait.drive.left", float("nan"))),
     Case("string-for-integer", (P, "simulation.samples_per_cycle", "valid integer", "'many'"),
          problem=set_("simulation.samples_per_cycle", "many")),
     Case("string-for-list", (P, "gait.phase_lags", "valid list", "'0.5, 0.5, 0.5'"),
@@ -308,7 +309,7 @@ def test_bad_input_is_one_clear_line(case: Case, tmp_path: Path,
 
 
 def test_cases_are_bad_only_because_of_their_edit(tmp_path: Path) -> None:
-    """Sanity: the edits address real fields (a typo in a path would raise here, not pass)."""
+    """Sanity: each edit's parent path exists in the shipped files (a typo raises here)."""
     problem = yaml.safe_load(PROBLEM.read_text())
     robot = yaml.safe_load(ROBOT.read_text())
     for case in CASES:
