@@ -28,6 +28,7 @@ if TYPE_CHECKING:
 DPI = 100
 FIG_WIDTH = 8.0          # inches
 VIEW_LENGTHS = 2.5       # width of the view, in body lengths
+MARGINS = (0.75, 0.15, 0.5, 0.1)   # left, right, bottom, top [in]
 HEAD_AT = 0.7            # where the followed hinge sits across the view, 0 = left, 1 = right
 
 
@@ -134,6 +135,19 @@ def _view(points: np.ndarray, layout: _Layout) -> tuple[np.ndarray, float, tuple
     return left, width, (z_mid - half, z_mid + half)
 
 
+def _figure(width: float, height: float) -> Figure:
+    """A figure whose single axes has the view's aspect, in whole even pixels (for MP4)."""
+    left, right, bottom, top = MARGINS
+    ax_width = FIG_WIDTH - left - right
+    fig_height = ax_width * height / width + bottom + top
+    fig_height = 2 * round(fig_height * DPI / 2) / DPI
+    fig = Figure(figsize=(FIG_WIDTH, fig_height))
+    FigureCanvasAgg(fig)
+    fig.add_axes((left / FIG_WIDTH, bottom / fig_height, ax_width / FIG_WIDTH,
+                  1 - (bottom + top) / fig_height))
+    return fig
+
+
 def _draw(ax: Axes, layout: _Layout) -> _Artists:
     """The robot's artists, empty until updated."""
     ax.set_aspect("equal", adjustable="box")
@@ -199,10 +213,8 @@ def animate(result: SimulationResult, path: str | Path, fps: float = 25,
     hinge = points[:, 1, :]
     left, width, zlim = _view(points, layout)
 
-    height = FIG_WIDTH * (zlim[1] - zlim[0]) / width
-    fig = Figure(figsize=(FIG_WIDTH, height + 0.9), layout="constrained")
-    FigureCanvasAgg(fig)
-    ax = fig.add_subplot()
+    fig = _figure(width, zlim[1] - zlim[0])
+    ax = fig.axes[0]
     art = _draw(ax, layout)
     ax.set_ylim(*zlim)
     path.parent.mkdir(parents=True, exist_ok=True)
