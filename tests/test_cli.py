@@ -1,0 +1,59 @@
+"""`gaitopt simulate` end to end: every shipped problem runs; failures leave nothing behind."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import yaml
+
+from gaitopt import __version__
+from gaitopt.cli import main
+
+from .conftest import PROBLEMS
+
+SIMULATION_PROBLEMS = sorted(p for p in PROBLEMS.glob("*.yaml")
+                             if not {"sweep", "optimize"} & set(yaml.safe_load(p.read_text())))
+
+
+@pytest.mark.parametrize("path", SIMULATION_PROBLEMS, ids=lambda p: p.stem)
+def test_shipped_problem_simulates(path, tmp_path, capsys):
+    out = tmp_path / "out"
+    assert main(["simulate", str(path), "--out", str(out), "--quiet"]) == 0
+    for name in ("summary.json", "trajectory.csv", "fig5.png", "joints.png"):
+        assert (out / name).stat().st_size > 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["average_speed"]) == {"forward", "vertical", "resultant"}
+    assert summary["gaitopt_version"] == __version__
+    assert summary["problem"] == yaml.safe_load(path.read_text())
+    assert summary["peak_abs_moment"] > 0
+    assert set(summary["peak_abs_joint_torque"]) == {"J1", "J2", "J3", "J4", "fins"}
+    header = (out / "trajectory.csv").read_text().splitlines()[0]
+    assert "t [s]" in header and "M_Theta [N*m]" in header and "tau_J1 [N*m]" in header
+    assert "forward speed" in capsys.readouterr().out
+
+
+def test_failed_integration_exits_1_and_writes_nothing(tmp_path, capsys, monkeypatch):
+    from gaitopt import simulate as sim
+
+    def fail(*args, **kwargs):
+        raise sim.SimulationError("integration failed after t = 1.000 s: too much work")
+
+    monkeypatch.setattr(sim.Simulator, "run", fail)
+    out = tmp_path / "out"
+    code = main(["simulate", str(PROBLEMS / "paper_fig5.yaml"), "--out", str(out), "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 1
+    assert len(err) == 1 and "integration failed" in err[0]
+    assert not out.exists()
+    assert not list(tmp_path.iterdir())
+
+
+def test_rerun_replaces_the_previous_result(tmp_path):
+    out = tmp_path / "out"
+    problem = PROBLEMS / "paper_fig5.yaml"
+    assert main(["simulate", str(problem), "--out", str(out), "--quiet"]) == 0
+    (out / "stale.txt").write_text("from an older run")
+    assert main(["simulate", str(problem), "--out", str(out), "--quiet"]) == 0
+    assert not (out / "stale.txt").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
