@@ -49,6 +49,9 @@ class SwimmerModel:
         ``rhs(x, p) -> dx``, x of shape (n_states,), p of shape (layout.size,).
     outputs : casadi.Function
         ``outputs(x, p) -> y``; rows named by :attr:`output_info`.
+    driven_rhs, driven_outputs : casadi.Function
+        The same for the body alone under a prescribed joint motion:
+        ``(q, dq, phi, dphi, ddphi, p) -> dx_body`` (shape (6,)) and ``-> y``.
     inverse : casadi.Function
         ``inverse(s, ds, ddphi, p) -> (ddq, tau_generalised)`` for prescribed joints.
     forward_full : casadi.Function
@@ -63,6 +66,8 @@ class SwimmerModel:
     inverse: ca.Function = field(init=False)
     forward_full: ca.Function = field(init=False)
     energy: ca.Function = field(init=False)
+    driven_rhs: ca.Function = field(init=False)
+    driven_outputs: ca.Function = field(init=False)
     geometry: ca.Function = field(init=False)
     output_info: tuple[Output, ...] = field(init=False)
 
@@ -153,15 +158,23 @@ class SwimmerModel:
         dphi = ca.jtimes(phi, xc, fc)
         ddphi_x = ca.jtimes(dphi, xc, fc)
         sx, dsx = ca.vertcat(q, phi), ca.vertcat(dq, dphi)
-        ddq_x, tau_x = self.inverse(sx, dsx, ddphi_x, p)
-        self.rhs = ca.Function("rhs", [x, p], [ca.vertcat(dq, ddq_x, fc)], ["x", "p"], ["dx"])
+
+        # ---- the body driven by any prescribed joint motion (phi, dphi, ddphi)
+        qj, dqj = ca.SX.sym("q", 3), ca.SX.sym("dq", 3)
+        phj, dphj, ddphj = (ca.SX.sym(name, nj) for name in ("phi", "dphi", "ddphi"))
+        sj, dsj = ca.vertcat(qj, phj), ca.vertcat(dqj, dphj)
+        ddq_j, tau_j = self.inverse(sj, dsj, ddphj, p)
+        driven_in = [qj, dqj, phj, dphj, ddphj, p]
+        driven_names = ["q", "dq", "phi", "dphi", "ddphi", "p"]
+        self.driven_rhs = ca.Function("driven_rhs", driven_in, [ca.vertcat(dqj, ddq_j)],
+                                      driven_names, ["dx_body"])
 
         # Servo torque: the fins' generalised torque is shared by their servos.
-        per_servo = ca.vertcat(tau_x[:nb], tau_x[nb:] / P["fin_count"]) if top.has_fins else tau_x
+        per_servo = ca.vertcat(tau_j[:nb], tau_j[nb:] / P["fin_count"]) if top.has_fins else tau_j
         F_fun = ca.Function("F", [s, ds, p], [F_total, Q[2]])
-        F_x, M_x = F_fun(sx, dsx, p)
-        T_x, V_x, D_x, com_x, ang_x = self.energy(sx, dsx, p)
-        joint_power = tau_x * dphi
+        F_x, M_x = F_fun(sj, dsj, p)
+        T_x, V_x, D_x, com_x, ang_x = self.energy(sj, dsj, p)
+        joint_power = tau_j * dphj
         info = [Output("X", "m", "$X$"), Output("Z", "m", "$Z$"),
                 Output("Theta", "rad", r"$\Theta$"), Output("dX", "m/s", r"$\dot X$"),
                 Output("dZ", "m/s", r"$\dot Z$"), Output("dTheta", "rad/s", r"$\dot\Theta$"),
@@ -175,10 +188,18 @@ class SwimmerModel:
                 Output("kinetic_energy", "J", "$T$"), Output("potential_energy", "J", "$V$"),
                 Output("com", "m", "centre of mass", 2),
                 Output("angular_momentum", "kg*m^2/s", "$L$")]
-        values = [q, dq, phi, dphi, ddphi_x, F_x[0], F_x[1], M_x, per_servo, joint_power,
+        values = [qj, dqj, phj, dphj, ddphj, F_x[0], F_x[1], M_x, per_servo, joint_power,
                   D_x, T_x, V_x, com_x, ang_x]
         self.output_info = tuple(info)
-        self.outputs = ca.Function("outputs", [x, p], [ca.vertcat(*values)], ["x", "p"], ["y"])
+        self.driven_outputs = ca.Function("driven_outputs", driven_in, [ca.vertcat(*values)],
+                                          driven_names, ["y"])
+
+        # ---- the body driven by its CPG: x = (q, dq, x_cpg), an autonomous ODE
+        joint_motion = [q, dq, phi, dphi, ddphi_x, p]
+        self.rhs = ca.Function("rhs", [x, p], [ca.vertcat(self.driven_rhs(*joint_motion), fc)],
+                               ["x", "p"], ["dx"])
+        self.outputs = ca.Function("outputs", [x, p], [self.driven_outputs(*joint_motion)],
+                                   ["x", "p"], ["y"])
 
         # ---- geometry for drawing: joints, fin root and tip, head tip
         pts = [ca.vertcat(s[0], s[1]) + P["head_length"] * e(links[0].angle)]
