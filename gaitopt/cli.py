@@ -77,6 +77,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from .simulate import SimulationError, dumps, simulate, summary
 
     problem = load_problem(args.problem)
+    from .report.animation import MOTION_FILE, save_motion
     from .report.figures import simulation_figures
     out = Path(args.out) if args.out else Path("results") / problem.name
     try:
@@ -90,12 +91,63 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         (tmp / "summary.json").write_text(dumps(data) + "\n")
         result.save_csv(tmp / "trajectory.csv")
         simulation_figures(result, tmp, title=problem.name)
+        save_motion(result, tmp / MOTION_FILE, mode=problem.spec.mode)   # for `animate`
     speed = data["average_speed"]
     print(f"{problem.name}: forward speed {speed['forward'] * 100:.2f} cm/s, vertical "
           f"{speed['vertical'] * 100:.2f} cm/s (last {data['average_window']['cycles']} cycles); "
           f"peak |M_Theta| {data['peak_abs_moment']:.3f} N*m; frequency "
           f"{data['frequency']:.3f} Hz -> {out}")
     return EXIT_OK
+
+
+def cmd_animate(args: argparse.Namespace) -> int:
+    """Animate a result folder from its saved drawing data (no re-simulation)."""
+    import os
+
+    from .report.animation import MOTION_FILE, animate, load_motion
+
+    folder = Path(args.result_dir)
+    if not folder.is_dir():
+        _error(f"{folder}: not a result folder (no such folder)")
+        return EXIT_BAD_INPUT
+    if not (folder / MOTION_FILE).is_file():
+        what = ("has no " + MOTION_FILE + " (re-run `gaitopt simulate`: older versions did "
+                "not save it)") if (folder / "summary.json").is_file() else (
+                "has neither summary.json nor " + MOTION_FILE)
+        _error(f"{folder}: not a result folder of `gaitopt simulate`: it {what}")
+        return EXIT_BAD_INPUT
+    try:
+        motion = load_motion(folder / MOTION_FILE)
+    except ValueError as exc:
+        _error(str(exc))
+        return EXIT_BAD_INPUT
+    out = Path(args.out) if args.out else folder / "animation.gif"
+    # write beside the target and rename: an interrupted run leaves no half-written file
+    scratch = str(out.with_name(f".{out.stem}.{os.getpid()}.partial{out.suffix}"))
+    try:
+        animate(motion, scratch, fps=args.fps, speedup=args.speedup,
+                max_seconds=args.max_seconds)
+        os.replace(scratch, out)
+    except ValueError as exc:        # format, ffmpeg, fps: checked before the first frame
+        _error(str(exc).replace(scratch, str(out)))
+        return EXIT_BAD_INPUT
+    finally:
+        Path(scratch).unlink(missing_ok=True)
+    print(f"{folder}: animation of {motion.time[-1] - motion.time[0]:.2f} s -> {out}")
+    return EXIT_OK
+
+
+def _positive(text: str) -> float:
+    """An argparse type: a positive finite number."""
+    import math
+
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return value
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -108,6 +160,17 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--out", help="output folder (default: results/<problem name>)")
     sim.add_argument("--quiet", action="store_true", help="no progress bar")
     sim.set_defaults(func=cmd_simulate)
+
+    ani = sub.add_parser("animate", help="animate a result folder of `gaitopt simulate`")
+    ani.add_argument("result_dir", help="folder written by `gaitopt simulate`")
+    ani.add_argument("--out", help="output file, .gif or .mp4 (needs ffmpeg); "
+                                   "default: RESULT_DIR/animation.gif")
+    ani.add_argument("--fps", type=_positive, default=25.0, help="frames per second (25)")
+    ani.add_argument("--speedup", type=_positive, default=1.0,
+                     help="simulated seconds per second of animation (1)")
+    ani.add_argument("--max-seconds", type=_positive, default=None,
+                     help="animate only this much simulated time from the start [s]")
+    ani.set_defaults(func=cmd_animate)
     return parser
 
 

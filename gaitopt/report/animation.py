@@ -4,12 +4,27 @@ The view has equal aspect (the body is not distorted) and a fixed width of about
 half body lengths. When the whole motion fits in it the view stays put; otherwise the camera
 follows the hinge J1, keeping the head in the right part of the frame, and stops at the ends
 of the path. The path traced by J1 is drawn dashed behind the robot.
+
+What an animation needs is small (sample times, the drawing points, the joint names), so
+``gaitopt simulate`` stores it in its result folder as ``animation.npz`` (:func:`save_motion`)
+and ``gaitopt animate`` reads it back (:func:`load_motion`) instead of re-running the
+simulation. Any other producer of trajectories (e.g. an optimiser) can write the same file.
+
+The ``animation.npz`` format (NumPy ``.npz``, no pickled objects):
+
+- ``time``: float, shape (n_samples,), increasing sample times [s];
+- ``points``: float, shape (2, n_points, n_samples), the drawing points in the plane of
+  motion [m] (head tip, J1, the joints to the tail tip, then fin root and fin tip if any);
+- ``joint_names``: str, shape (n_joints,), e.g. J1..J4, fins;
+- ``mode``: str, scalar: ``dolphin`` (the vertical plane X-Z) or ``fish`` (the horizontal
+  plane X-Y);
+- ``format``: int, scalar, the file format's version (1).
 """
 
 from __future__ import annotations
 
 import shutil
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -17,6 +32,9 @@ import numpy as np
 from matplotlib.animation import AbstractMovieWriter, FFMpegWriter, PillowWriter
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+
+MOTION_FORMAT = 1
+MOTION_FILE = "animation.npz"
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -33,6 +51,106 @@ HEAD_AT = 0.7            # where the followed hinge sits across the view, 0 = le
 
 
 @dataclass(frozen=True)
+class Motion:
+    """The drawing data of one trajectory: all that :func:`animate` reads of a result.
+
+    Attributes
+    ----------
+    time : ndarray, shape (n_samples,)
+        Increasing sample times [s].
+    points : ndarray, shape (2, n_points, n_samples)
+        Drawing points [m], as :attr:`gaitopt.simulate.SimulationResult.points`.
+    joint_names : tuple of str
+    mode : str
+        ``dolphin`` (vertical plane) or ``fish`` (horizontal plane).
+    """
+
+    time: np.ndarray
+    points: np.ndarray = field(repr=False)
+    joint_names: tuple[str, ...]
+    mode: str = "dolphin"
+
+
+def save_motion(result: SimulationResult | Motion, path: str | Path,
+                mode: str | None = None) -> Path:
+    """Write the drawing data of a result as ``.npz`` (the format in the module docstring).
+
+    Parameters
+    ----------
+    result : SimulationResult or Motion
+        Anything with ``time``, ``points`` and ``joint_names``.
+    path : str or Path
+        The file to write (``animation.npz`` in a result folder).
+    mode : str, optional
+        ``dolphin`` or ``fish``: the plane the motion is in; by default the result's own
+        ``mode`` if it has one, else dolphin.
+
+    Returns
+    -------
+    Path
+    """
+    path = Path(path)
+    mode = mode or getattr(result, "mode", "dolphin")
+    with path.open("wb") as fh:      # a file object: numpy would append .npz to a name
+        np.savez_compressed(fh, format=np.int64(MOTION_FORMAT),
+                            time=np.asarray(result.time, dtype=float),
+                            points=np.asarray(result.points, dtype=float),
+                            joint_names=np.asarray(list(result.joint_names), dtype=str),
+                            mode=np.asarray(mode, dtype=str))
+    return path
+
+
+def load_motion(path: str | Path) -> Motion:
+    """Read a file written by :func:`save_motion`, checking its contents.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    Motion
+
+    Raises
+    ------
+    ValueError
+        A one-line message naming the file and what is wrong with it.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"{path}: file not found")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {name: data[name] for name in data.files}
+    except Exception as exc:           # zip, pickle or header errors: not our file
+        raise ValueError(f"{path}: not a readable .npz file ({type(exc).__name__})") from None
+    missing = sorted({"format", "time", "points", "joint_names", "mode"} - set(arrays))
+    if missing:
+        raise ValueError(f"{path}: missing array(s) {missing}")
+    if int(arrays["format"]) != MOTION_FORMAT:
+        raise ValueError(f"{path}: format {int(arrays['format'])}, expected {MOTION_FORMAT}")
+    time, points = arrays["time"], arrays["points"]
+    names = tuple(str(name) for name in np.atleast_1d(arrays["joint_names"]))
+    mode = str(arrays["mode"])
+    if time.ndim != 1 or time.size < 1 or not np.all(np.diff(time) > 0):
+        raise ValueError(f"{path}: time: expected increasing sample times of shape "
+                         f"(n_samples,), got shape {time.shape}")
+    if points.ndim != 3 or points.shape[0] != 2 or points.shape[2] != time.size:
+        raise ValueError(f"{path}: points: shape {points.shape}, expected "
+                         f"(2, n_points, {time.size})")
+    if not (np.all(np.isfinite(time)) and np.all(np.isfinite(points))):
+        raise ValueError(f"{path}: non-finite time or points")
+    if mode not in ("dolphin", "fish"):
+        raise ValueError(f"{path}: mode: '{mode}' (valid: dolphin, fish)")
+    motion = Motion(time=time, points=points, joint_names=names, mode=mode)
+    try:
+        _Layout.of(motion)
+    except ValueError as exc:
+        raise ValueError(f"{path}: {exc}") from None
+    return motion
+
+
+@dataclass(frozen=True)
 class _Layout:
     """Which drawing points (second axis of ``result.points``) make up which part."""
 
@@ -40,7 +158,7 @@ class _Layout:
     has_fins: bool
 
     @classmethod
-    def of(cls, result: SimulationResult) -> "_Layout":
+    def of(cls, result: SimulationResult | Motion) -> "_Layout":
         has_fins = "fins" in result.joint_names
         layout = cls(len(result.joint_names) - (1 if has_fins else 0), has_fins)
         expected = 2 + layout.n_body + (2 if has_fins else 0)
@@ -148,11 +266,11 @@ def _figure(width: float, height: float) -> Figure:
     return fig
 
 
-def _draw(ax: Axes, layout: _Layout) -> _Artists:
+def _draw(ax: Axes, layout: _Layout, mode: str = "dolphin") -> _Artists:
     """The robot's artists, empty until updated."""
     ax.set_aspect("equal", adjustable="box")
     ax.set_xlabel("$x$ [m]")
-    ax.set_ylabel("$z$ [m]")
+    ax.set_ylabel("$y$ [m] (horizontal plane)" if mode == "fish" else "$z$ [m]")
     ax.grid(True, alpha=0.3)
     path, = ax.plot([], [], ls="--", lw=1.0, color="0.5", label="path of J1")
     body, = ax.plot([], [], "-o", lw=3.0, ms=3.5, color="C0", solid_capstyle="round")
@@ -178,14 +296,15 @@ def _update(art: _Artists, layout: _Layout, points: np.ndarray, hinge: np.ndarra
     art.clock.set_text(f"t = {t:.2f} s")
 
 
-def animate(result: SimulationResult, path: str | Path, fps: float = 25,
-            speedup: float = 1.0, max_seconds: float | None = None) -> Path:
+def animate(result: SimulationResult | Motion, path: str | Path, fps: float = 25,
+            speedup: float = 1.0, max_seconds: float | None = None,
+            mode: str | None = None) -> Path:
     """Write an animation of the robot swimming.
 
     Parameters
     ----------
-    result : SimulationResult
-        A simulation with drawing points (``result.points``).
+    result : SimulationResult or Motion
+        A simulation with drawing points (``result.points``), or its saved drawing data.
     path : str or Path
         Output file: ``.gif`` (Pillow, always available) or ``.mp4`` (needs ffmpeg).
     fps : float, optional
@@ -194,6 +313,9 @@ def animate(result: SimulationResult, path: str | Path, fps: float = 25,
         Simulated seconds per second of animation (2 plays twice as fast as real time).
     max_seconds : float, optional
         Animate at most this much simulated time from the start [s]; all of it if None.
+    mode : str, optional
+        ``dolphin`` (vertical plane, axes x-z) or ``fish`` (horizontal plane, x-y); by default
+        the result's own ``mode`` if it has one, else dolphin.
 
     Returns
     -------
@@ -215,7 +337,7 @@ def animate(result: SimulationResult, path: str | Path, fps: float = 25,
 
     fig = _figure(width, zlim[1] - zlim[0])
     ax = fig.axes[0]
-    art = _draw(ax, layout)
+    art = _draw(ax, layout, mode or getattr(result, "mode", "dolphin"))
     ax.set_ylim(*zlim)
     path.parent.mkdir(parents=True, exist_ok=True)
     with writer.saving(fig, str(path), dpi=DPI):

@@ -1,0 +1,126 @@
+"""`gaitopt animate RESULT_DIR`: animates what `gaitopt simulate` saved, never re-simulating."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import yaml
+from PIL import Image
+
+from gaitopt.cli import main
+from gaitopt.report.animation import MOTION_FILE, load_motion
+
+from .conftest import PROBLEMS
+
+DURATION = 1.0       # s: > 1.5 cycles at 1.65 Hz, enough for the body to move visibly
+
+
+@pytest.fixture(scope="module")
+def result_dir(tmp_path_factory):
+    """A result folder of a short `gaitopt simulate` run of the shipped Fig. 5 problem."""
+    tmp = tmp_path_factory.mktemp("animate")
+    raw = yaml.safe_load((PROBLEMS / "paper_fig5.yaml").read_text())
+    raw["robot"] = str(PROBLEMS / raw["robot"])
+    raw["simulation"]["duration"] = DURATION
+    raw["simulation"]["average_cycles"] = 1
+    problem = tmp / "short.yaml"
+    problem.write_text(yaml.safe_dump(raw))
+    out = tmp / "result"
+    assert main(["simulate", str(problem), "--out", str(out), "--quiet"]) == 0
+    return out
+
+
+def _error_line(capsys) -> str:
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert err[0].startswith("gaitopt: error: ")
+    return err[0]
+
+
+def test_simulate_saves_the_drawing_data(result_dir):
+    motion = load_motion(result_dir / MOTION_FILE)
+    csv = np.loadtxt(result_dir / "trajectory.csv", delimiter=",", skiprows=1)
+    header = (result_dir / "trajectory.csv").read_text().splitlines()[0].split(",")
+    np.testing.assert_allclose(motion.time, csv[:, 0], rtol=1e-8)    # CSV has 9 digits
+    assert motion.joint_names == ("J1", "J2", "J3", "J4", "fins")
+    assert motion.mode == "dolphin"
+    # head tip, J1, J2..J4 and the tail tip, fin root and tip
+    assert motion.points.shape == (2, 8, motion.time.size)
+    # point 1 is the hinge J1 = (X, Z) of the trajectory
+    np.testing.assert_allclose(motion.points[0, 1], csv[:, header.index("X [m]")], atol=1e-8)
+    np.testing.assert_allclose(motion.points[1, 1], csv[:, header.index("Z [m]")], atol=1e-8)
+
+
+def test_animate_writes_a_gif_into_the_result_folder(result_dir, capsys, monkeypatch):
+    from gaitopt import simulate as sim
+
+    def no_simulation(*args, **kwargs):
+        raise AssertionError("animate must not re-run the simulation")
+
+    monkeypatch.setattr(sim.Simulator, "run", no_simulation)
+    end = load_motion(result_dir / MOTION_FILE).time[-1]     # a whole number of samples
+    gif = result_dir / "animation.gif"
+    assert main(["animate", str(result_dir), "--fps", "10"]) == 0
+    with Image.open(gif) as im:
+        assert im.format == "GIF"
+        assert im.n_frames == int(end * 10 + 1e-9) + 1
+        assert im.info["duration"] == 100               # ms per frame at 10 fps
+        first = np.asarray(im.convert("RGB"))
+        im.seek(im.n_frames - 1)
+        last = np.asarray(im.convert("RGB"))
+    assert np.mean(np.any(first != last, axis=-1)) > 0.001   # the robot moved
+    assert str(gif) in capsys.readouterr().out
+    # nothing but the GIF was added: no scratch file left behind
+    assert not [p for p in result_dir.iterdir() if p.name.startswith(".")]
+
+
+def test_animate_out_speedup_and_max_seconds(result_dir, tmp_path):
+    (result_dir / "animation.gif").unlink(missing_ok=True)
+    out = tmp_path / "sub" / "swim.gif"
+    assert main(["animate", str(result_dir), "--out", str(out), "--fps", "5",
+                 "--speedup", "2", "--max-seconds", "0.8"]) == 0
+    with Image.open(out) as im:
+        assert im.n_frames == 3                         # t = 0, 0.4, 0.8 s
+    assert sorted(p.name for p in out.parent.iterdir()) == ["swim.gif"]
+    assert not (result_dir / "animation.gif").exists()
+
+
+@pytest.mark.parametrize("setup, expect", [
+    ("missing", "no such folder"),
+    ("empty", "neither summary.json nor animation.npz"),
+    ("summary_only", "has no animation.npz"),
+    ("not_npz", "not a readable .npz"),
+    ("bad_shape", "points: shape"),
+], ids=lambda value: value if isinstance(value, str) and " " not in value else None)
+def test_not_a_result_folder_is_one_line_exit_2(setup, expect, result_dir, tmp_path, capsys):
+    folder = tmp_path / "folder"
+    if setup != "missing":
+        folder.mkdir()
+    if setup in ("summary_only", "not_npz", "bad_shape"):
+        (folder / "summary.json").write_text(json.dumps({"problem": {}}))
+    if setup == "not_npz":
+        (folder / MOTION_FILE).write_text("not a zip file")
+    if setup == "bad_shape":
+        with np.load(result_dir / MOTION_FILE) as data:
+            arrays = dict(data)
+        arrays["points"] = arrays["points"][:, :, :-1]
+        np.savez(folder / MOTION_FILE, **arrays)
+    before = sorted(tmp_path.rglob("*"))
+    assert main(["animate", str(folder)]) == 2
+    line = _error_line(capsys)
+    assert str(folder) in line and expect in line
+    assert sorted(tmp_path.rglob("*")) == before          # nothing written
+
+
+@pytest.mark.parametrize("name, expect", [("swim.avi", "unsupported animation format"),
+                                          ("swim.mp4", "needs ffmpeg")])
+def test_unwritable_formats_are_one_line_exit_2(name, expect, result_dir, tmp_path, capsys,
+                                                monkeypatch):
+    monkeypatch.setattr("shutil.which", lambda program: None)     # no ffmpeg
+    out = tmp_path / name
+    assert main(["animate", str(result_dir), "--out", str(out)]) == 2
+    line = _error_line(capsys)
+    assert expect in line and str(out) in line
+    assert list(tmp_path.iterdir()) == []
