@@ -299,7 +299,9 @@ class ProblemSpec(Frozen):
     description: str = ""
     robot: str
     robot_overrides: dict[str, Any] = Field(default_factory=dict)
-    mode: Literal["dolphin"] = "dolphin"
+    mode: Literal["dolphin", "fish"] = Field(
+        "dolphin", description="dolphin: the vertical plane (X, Z); fish: the horizontal plane, "
+                               "posterior body swivelled by 90 deg (see model.parameters)")
     cpg: CPGConstants = CPGConstants()
     gait: Gait
     simulation: Simulation = Simulation()
@@ -449,6 +451,18 @@ def _check_gait(problem: ProblemSpec, robot: Robot, where: str) -> None:
         raise ProblemError(f"{where}: gait.angle_of_attack: the robot has no fins")
 
 
+def _check_mode(problem: ProblemSpec, robot: Robot, where: str, robot_path: Path) -> None:
+    """Fish mode needs the head's side area (its lateral motion meets the side of the head)."""
+    if problem.mode == "fish" and robot.head.lateral_area is None:
+        raise ProblemError(f"{where}: mode: fish mode needs head.lateral_area (the head's side "
+                           f"area); the robot ({robot_path.name}) has none")
+    if (problem.mode == "fish" and robot.hydrodynamics.added_mass
+            and robot.head.normal_area == 0):
+        raise ProblemError(f"{where}: mode: fish mode with hydrodynamics.added_mass needs "
+                           "head.normal_area > 0 (the head's height is estimated as span * "
+                           "lateral_area / normal_area)")
+
+
 def problem_from_dict(raw: dict[str, Any], where: str, base_dir: Path) -> Problem:
     """Validate a problem mapping (as read from YAML) whose robot path is relative to base_dir."""
     try:
@@ -461,6 +475,7 @@ def problem_from_dict(raw: dict[str, Any], where: str, base_dir: Path) -> Proble
                            f"(looked at {robot_path})")
     robot, _ = load_robot(robot_path, spec.robot_overrides, where)
     _check_gait(spec, robot, where)
+    _check_mode(spec, robot, where, robot_path)
     name = spec.name or Path(where).stem
     return Problem(name=name, path=where, spec=spec, robot=robot, raw=copy.deepcopy(raw))
 

@@ -153,8 +153,9 @@ class SimulationResult:
 # --------------------------------------------------------------------------- setup
 def parameter_vector(problem: Problem, model: SwimmerModel | None = None) -> np.ndarray:
     model = model or build_model(Topology.of(problem.robot))
-    values = gait_values(problem.gait, problem.cpg, problem.robot)
-    values.update(physical_values(problem.robot))
+    mode = problem.spec.mode
+    values = gait_values(problem.gait, problem.cpg, problem.robot, mode)
+    values.update(physical_values(problem.robot, mode))
     return model.layout.pack(values)
 
 

@@ -201,7 +201,7 @@ CASES = [
     # ---- unknown names (the message lists the valid ones)
     Case("unknown-integrator", (P, "simulation.integrator", "'cvodes'", "'rk4'", "'euler'"),
          problem=set_("simulation.integrator", "euler")),
-    Case("unknown-mode", (P, "mode", "'dolphin'", "'fish'"), problem=set_("mode", "fish")),
+    Case("unknown-mode", (P, "mode", "'dolphin'", "'fish'"), problem=set_("mode", "bird")),
     # ---- robot_overrides: blamed on the problem file when the override is the bad value
     Case("override-negative-mass", (P, "robot_overrides.head.mass", "greater than 0", "-1"),
          problem=set_("robot_overrides", {"head": {"mass": -1}})),

@@ -3,6 +3,31 @@
 The symbolic model is built once per *topology* (number of body links, fins or not) with every
 physical and gait parameter as a symbol, so that one compiled function serves any robot of that
 shape, any gait, a sweep or a calibration without rebuilding.
+
+Swimming modes (MODEL.md section 5) are a mapping to these parameters, not a second model.
+``dolphin`` is the robot as built, swimming in the vertical plane (X, Z). ``fish`` is the same
+robot with its posterior body swivelled by 90 deg, swimming in the horizontal plane; the
+coordinates keep their names, Z then being the lateral coordinate and Theta the yaw. The model
+sees the fish as:
+
+- the head's ``lateral_area`` instead of its ``normal_area``: the head does not swivel, so
+  motion normal to it in the horizontal plane meets its side;
+- the posterior links' ``normal_area`` unchanged: they turn with the plane of oscillation, so
+  the area facing their oscillation is the same planform (the fluke stands vertical, like a
+  fish's tail fin);
+- the pectoral fins edge-on: they stay horizontal and present no area (``fin_area`` and their
+  strip-theory ``fin_span`` set to 0); their mass and inertia still count;
+- the fins held (their joint not driven: both fin oscillators' amplitudes and the angle of
+  attack set to 0). The fins' joint turns them about the robot's lateral axis, which in fish
+  mode lies in the plane of motion: their flapping and alpha are out-of-plane motions the
+  planar model cannot represent, and reproducing them in the plane would swing the fins about
+  the vertical axis, which the real joint cannot do. Their servo then carries the torque
+  that holds them against the body's motion;
+- ``g`` set to 0: weight and buoyancy act normal to the plane of motion, so neither a
+  non-neutral buoyancy ratio nor a buoyancy offset acts in it (their out-of-plane effects,
+  sinking and roll, are not modelled);
+- with strip-theory added mass, the head's span is its height, estimated as
+  ``span * lateral_area / normal_area`` (the same outline seen from above and from the side).
 """
 
 from __future__ import annotations
@@ -115,7 +140,30 @@ def model_layout(top: Topology) -> Layout:
     return Layout(gait_layout(top).entries + physical_layout(top).entries)
 
 
-def physical_values(robot: Robot) -> dict[str, object]:
+MODES = ("dolphin", "fish")
+
+
+def _check_mode_name(mode: str) -> None:
+    if mode not in MODES:
+        raise ValueError(f"unknown mode '{mode}' (valid: {', '.join(MODES)})")
+
+
+def physical_values(robot: Robot, mode: str = "dolphin") -> dict[str, object]:
+    """The model's physical parameters of a robot swimming in ``mode``.
+
+    Parameters
+    ----------
+    robot : Robot
+    mode : {'dolphin', 'fish'}
+        Fish mode maps the robot to the horizontal plane (module docstring): the head's
+        lateral area, edge-on fins, no gravity or buoyancy in the plane.
+
+    Returns
+    -------
+    dict
+        Values by the names of :func:`physical_layout`.
+    """
+    _check_mode_name(mode)
     h, hyd = robot.head, robot.hydrodynamics
     values: dict[str, object] = {
         "rho": robot.water_density, "g": robot.gravity,
@@ -141,6 +189,16 @@ def physical_values(robot: Robot) -> dict[str, object]:
                        "fin_length": f.length, "fin_mass": f.mass, "fin_inertia": f.inertia,
                        "fin_com": f.com_offset, "fin_centroid": f.centroid_offset,
                        "fin_area": f.area, "fin_span": f.span or 0.0})
+    if mode == "fish":
+        if h.lateral_area is None:
+            raise ValueError("fish mode needs head.lateral_area")
+        values["head_area"] = h.lateral_area
+        if h.span is not None and h.normal_area > 0:
+            values["head_span"] = h.span * h.lateral_area / h.normal_area   # the head's height
+        values["g"] = 0.0                       # weight and buoyancy act out of the plane
+        if robot.fins is not None:              # horizontal fins: edge-on in this plane
+            values["fin_area"] = 0.0
+            values["fin_span"] = 0.0
     return values
 
 
@@ -149,8 +207,25 @@ def default_phase_lags(n_body: int) -> list[float]:
     return [2 * math.pi / n_body] * (n_body - 1)
 
 
-def gait_values(gait: Gait, cpg: CPGConstants, robot: Robot) -> dict[str, object]:
-    """The model's CPG parameters from a gait: drive saturation, or amplitudes set directly."""
+def gait_values(gait: Gait, cpg: CPGConstants, robot: Robot,
+                mode: str = "dolphin") -> dict[str, object]:
+    """The model's CPG parameters from a gait: drive saturation, or amplitudes set directly.
+
+    Parameters
+    ----------
+    gait : Gait
+    cpg : CPGConstants
+    robot : Robot
+    mode : {'dolphin', 'fish'}
+        In fish mode the fins are held (module docstring): their oscillators' amplitudes
+        and the angle of attack are 0 whatever the gait says.
+
+    Returns
+    -------
+    dict
+        Values by the names of :func:`gait_layout`.
+    """
+    _check_mode_name(mode)
     nj = robot.n_joints
     scales = np.asarray(cpg.amplitude_scales or [1.0] * nj)
     mean_drive = 0.5 * (gait.drive.left + gait.drive.right)
@@ -162,8 +237,13 @@ def gait_values(gait: Gait, cpg: CPGConstants, robot: Robot) -> dict[str, object
     # One common frequency (MODEL.md section 4): from the mean drive, or set directly.
     frequency = gait.frequency if gait.frequency is not None else cpg.frequency(mean_drive)
     lags = gait.phase_lags if gait.phase_lags is not None else default_phase_lags(robot.n_body)
+    alpha = gait.angle_of_attack
+    if mode == "fish" and robot.fins is not None:     # the fins are held, level
+        R_left, R_right = np.array(R_left, dtype=float), np.array(R_right, dtype=float)
+        R_left[robot.n_body:] = R_right[robot.n_body:] = 0.0
+        alpha = 0.0
     return {
         "frequency": frequency, "R_left": R_left, "R_right": R_right, "phase_lags": lags,
-        "fin_phase": gait.fin_phase, "angle_of_attack": gait.angle_of_attack,
+        "fin_phase": gait.fin_phase, "angle_of_attack": alpha,
         "convergence_rate": cpg.convergence_rate, "coupling_weight": cpg.coupling_weight,
     }
