@@ -1,7 +1,9 @@
 """Command-line jobs: thin wrappers that parse arguments, call the library and set exit codes.
 
 Exit codes: 0 success, 1 a failed computation (integration, solve, verification), 2 bad input.
-Results are written to a temporary folder and moved into place only when complete.
+A sweep exits 1 if any of its cases failed (its table and figures are still written, the
+failed cases recorded with their errors). Results are written to a temporary folder and moved
+into place only when complete.
 """
 
 from __future__ import annotations
@@ -137,6 +139,66 @@ def cmd_animate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    """Run a sweep problem's cases in parallel; write its table and figures."""
+    from .report.sweep_figures import sweep_figures
+    from .sweep import available_cpus, dumps, load_sweep, run_sweep
+
+    sweep = load_sweep(args.problem)            # every case validated before any runs
+    out = Path(args.out) if args.out else Path("results") / sweep.name
+    jobs = min(args.jobs or available_cpus(), len(sweep.cases))
+    with case_progress(f"sweep {sweep.name} ({jobs} process{'es' if jobs > 1 else ''})",
+                       len(sweep.cases), not args.quiet) as update:
+        result = run_sweep(sweep, jobs=jobs, on_result=update)
+    with staged_output(out) as tmp:
+        result.save_csv(tmp / "sweep.csv")
+        (tmp / "sweep.json").write_text(dumps(result.to_json()) + "\n")
+        sweep_figures(result, tmp)
+    n, failed = len(result.results), result.n_failed
+    print(f"{sweep.name}: {n} cases, {n - failed} ok, {failed} failed in "
+          f"{result.wall_time:.1f} s on {result.jobs} process{'es' if result.jobs > 1 else ''}"
+          f" -> {out}")
+    for case, res in zip(sweep.cases, result.results):
+        if res.status != "ok":
+            _error(f"{case.where}: {res.error}")
+    return EXIT_FAILED if failed else EXIT_OK
+
+
+@contextlib.contextmanager
+def case_progress(description: str, total: int, enabled: bool = True) -> Iterator[Callable]:
+    """A rich progress bar on stderr counting finished cases, updated as ``update(res, done,
+    total)``."""
+    if not enabled:
+        yield lambda res, done, total: None
+        return
+    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
+                               TimeElapsedColumn, TimeRemainingColumn)
+
+    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                  TextColumn("cases, {task.fields[failed]} failed"), TimeElapsedColumn(),
+                  TimeRemainingColumn(), transient=True, console=_stderr_console()) as bar:
+        task = bar.add_task(description, total=total, failed=0)
+        failed = 0
+
+        def update(res, done: int, total: int) -> None:
+            nonlocal failed
+            failed += res.status != "ok"
+            bar.update(task, completed=done, failed=failed)
+
+        yield update
+
+
+def _positive_int(text: str) -> int:
+    """An argparse type: an integer of at least 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected at least 1, got {text!r}")
+    return value
+
+
 def _positive(text: str) -> float:
     """An argparse type: a positive finite number."""
     import math
@@ -171,6 +233,15 @@ def build_parser() -> argparse.ArgumentParser:
     ani.add_argument("--max-seconds", type=_positive, default=None,
                      help="animate only this much simulated time from the start [s]")
     ani.set_defaults(func=cmd_animate)
+
+    swp = sub.add_parser("sweep", help="simulate a grid of cases of a sweep problem file")
+    swp.add_argument("problem", help="problem YAML file with a sweep: section")
+    swp.add_argument("--out", help="output folder (default: results/<problem name>)")
+    swp.add_argument("--jobs", type=_positive_int, default=None,
+                     help="worker processes (default: the CPUs available, at most one per "
+                          "case)")
+    swp.add_argument("--quiet", action="store_true", help="no progress bar")
+    swp.set_defaults(func=cmd_sweep)
     return parser
 
 

@@ -33,6 +33,9 @@ from pydantic import (
 )
 
 
+from .optimize.spec import OptimizeSpec  # noqa: E402  (a leaf module: pydantic only)
+
+
 class ProblemError(ValueError):
     """Bad input: a malformed file, an unknown key, a missing field, a non-physical value."""
 
@@ -305,6 +308,9 @@ class ProblemSpec(Frozen):
     cpg: CPGConstants = CPGConstants()
     gait: Gait
     simulation: Simulation = Simulation()
+    optimize: OptimizeSpec | None = Field(
+        None, description="gait optimisation (gaitopt optimize); the gait is the initial "
+                          "guess and the baseline of the comparison")
 
 
 class Problem(Frozen):
@@ -484,4 +490,7 @@ def load_problem(path: str | Path) -> Problem:
     """Read and validate a problem file; raise :class:`ProblemError` with a one-line message."""
     path = Path(path)
     raw = _read_yaml(path)
+    if "sweep" in raw:
+        raise ProblemError(f"{path}: sweep: a sweep problem (a grid of cases): run "
+                           f"`gaitopt sweep {path}`")
     return problem_from_dict(raw, str(path), path.parent)

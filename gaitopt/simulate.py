@@ -282,9 +282,28 @@ def simulate_parameters(model: SwimmerModel, p: np.ndarray, x0: np.ndarray, dura
 
 
 def simulate(problem: Problem, progress: ProgressCallback | None = None,
-             method: str | None = None) -> SimulationResult:
-    """Simulate a validated problem with its own settings."""
+             method: str | None = None,
+             simulator: Simulator | None = None) -> SimulationResult:
+    """Simulate a validated problem with its own settings.
+
+    Parameters
+    ----------
+    problem : Problem
+    progress : callable, optional
+        Called as ``progress(time reached, total time)`` after each chunk.
+    method : {'cvodes', 'rk4'}, optional
+        Overrides the problem's integrator.
+    simulator : Simulator, optional
+        A simulator of this problem's topology and integrator settings to reuse (it compiles
+        its right-hand side once; a sweep keeps one per process). Built if None.
+
+    Returns
+    -------
+    SimulationResult
+    """
     model = build_model(Topology.of(problem.robot))
+    if simulator is not None and simulator.model is not model:
+        raise ValueError("the simulator was built for another topology")
     p = parameter_vector(problem, model)
     settings = problem.simulation
     x0 = initial_state(problem, model, p)
@@ -292,7 +311,8 @@ def simulate(problem: Problem, progress: ProgressCallback | None = None,
         model, p, x0, settings.duration, method=method or settings.integrator,
         rtol=settings.rtol, atol=settings.atol, rk4_step=settings.rk4_step,
         samples_per_cycle=settings.samples_per_cycle,
-        joint_names=tuple(problem.robot.joint_names()), progress=progress)
+        joint_names=tuple(problem.robot.joint_names()), progress=progress,
+        simulator=simulator)
 
 
 def summary(problem: Problem, result: SimulationResult) -> dict[str, object]:

@@ -1,0 +1,31 @@
+# Ding et al. (2011), Fig. 6: trajectories for several angles of attack alpha, and with
+# d_l < d_r. Paper: a large alpha makes the robot descend and, large enough, swim a
+# near-circular path in the vertical plane; d_l != d_r pitches more strongly than alpha.
+#
+# Run with `gaitopt sweep problems/paper_fig6_angle_of_attack.yaml`: 5 cases, whose paths
+# are overlaid in trajectories.png; sweep.csv gives each case's pitch rate.
+#
+# Sign convention: see problems/paper_fig7_speed_vs_alpha.yaml (alpha > 0 and d_l < d_r
+# both turn the robot towards +Z, up). With neutral buoyancy the pitch rate is steady, so the
+# path is a circle of radius speed / pitch rate; 60 s closes it for pitch rates above
+# 2 pi / 60 s = 0.105 rad/s.
+name: paper_fig6_angle_of_attack
+description: Paths for alpha = 0, 0.2, 0.4, 0.8 rad (d = 5) and for d_l = 4 < d_r = 5.
+robot: robots/ding2011_estimated.yaml
+mode: dolphin
+cpg:
+  # as problems/paper_fig5.yaml (estimates, see there)
+  amplitude_scales: [0.25, 0.3, 0.35, 0.45, 0.3]
+gait:
+  drive: {left: 5, right: 5}
+  angle_of_attack: 0.0
+  phase_lags: [1.1, 1.1, 1.1]
+simulation:
+  duration: 60.0
+  integrator: cvodes
+  average_cycles: 3
+sweep:
+  # a zip group: its lists are read together, case by case (5 cases, not 5 x 5)
+  case:
+    gait.angle_of_attack: [0.0, 0.2, 0.4, 0.8, 0.0]
+    gait.drive.left: [5, 5, 5, 5, 4]
