@@ -1,0 +1,1 @@
+"""Gait optimisation: multiple-shooting NLPs over the CPG's parameters, verified by simulation."""

@@ -1,0 +1,129 @@
+"""The ``optimize:`` section of a problem file (validated with the rest of the problem)."""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+
+class _Frozen(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Bounds(_Frozen):
+    """Bounds of one (vector) decision variable, in its SI unit; ``fixed`` keeps the guess."""
+
+    min: float | None = None
+    max: float | None = None
+    fixed: bool = False
+
+    @model_validator(mode="after")
+    def _ordered(self) -> "Bounds":
+        if self.min is not None and self.max is not None and self.min > self.max:
+            raise ValueError(f"min {self.min} is greater than max {self.max}")
+        return self
+
+
+def _b(lo: float, hi: float, fixed: bool = False) -> Bounds:
+    return Bounds(min=lo, max=hi, fixed=fixed)
+
+
+class Variables(_Frozen):
+    """The CPG's parameters as decision variables (initial guess: the problem's gait)."""
+
+    frequency: Bounds = Field(_b(0.3, 3.0), description="nu [Hz]")
+    amplitudes: Bounds = Field(_b(0.0, 0.6), description="R_j per joint [rad]; joint "
+                               "amplitude is 2 R_j")
+    phase_lags: Bounds = Field(_b(-math.pi, math.pi), description="between body joints [rad]")
+    fin_phase: Bounds = Field(_b(-math.pi, math.pi), description="psi_f [rad]")
+    angle_of_attack: Bounds = Field(_b(0.0, 0.0, fixed=True), description="alpha [rad]")
+
+
+class Limits(_Frozen):
+    """Servo and joint limits; None takes the robot file's servo data."""
+
+    torque: float | None = Field(None, gt=0, description="|tau_j| <= torque [N*m] per servo")
+    joint_speed: float | None = Field(None, gt=0, description="|dphi_j| <= [rad/s]")
+    joint_angle: float = Field(1.2, gt=0, description="|phi_j| <= [rad]")
+
+
+Objective = Literal["max_speed", "min_peak_moment", "min_rms_moment", "min_energy_per_distance"]
+
+
+class Weighted(_Frozen):
+    """A weighted sum of objectives, each normalised by its value for the initial guess."""
+
+    terms: dict[Objective, float] = Field(min_length=1)
+
+
+class Transcription(_Frozen):
+    method: Literal["multiple_shooting"] = "multiple_shooting"
+    intervals: int = Field(40, ge=4, le=2000, description="shooting intervals K")
+    substeps: int = Field(4, ge=1, le=100, description="RK4 steps per interval; the path "
+                          "constraints are imposed at every substep start")
+    cpg: Literal["closed_form", "integrated"] | None = Field(
+        None, description="joint motion in the NLP: the CPG's closed-form limit cycle "
+                          "(periodic default) or its ODE integrated at the nodes (transient)")
+
+
+class Solver(_Frozen):
+    max_iter: int = Field(500, ge=1)
+    tol: float = Field(1e-8, gt=0)
+    hessian: Literal["exact", "limited-memory"] = "exact"
+    print_level: int = Field(0, ge=0, le=12)
+
+
+class Verification(_Frozen):
+    """Tolerances of the independent check (adaptive integrator, fine grid)."""
+
+    rtol: float = Field(1e-9, gt=0, description="CVODES rtol of the check")
+    node_state: float = Field(1e-3, gt=0, description="max |x_sim - x_node|, states scaled "
+                              "by their range over the orbit")
+    objective: float = Field(5e-3, gt=0, description="relative error of the objective")
+    constraint: float = Field(1e-2, ge=0, description="relative violation of a limit on the "
+                              "fine grid")
+    grid_per_interval: int = Field(20, ge=2, description="fine-grid points per interval")
+    settle_cycles: int = Field(30, ge=0, description="periodic: cycles simulated from rest")
+
+
+class OptimizeSpec(_Frozen):
+    kind: Literal["periodic", "transient"] = "periodic"
+    objective: Objective | Weighted = "max_speed"
+    min_speed: float | None = Field(None, gt=0, description="average forward speed >= [m/s]")
+    level: bool = Field(True, description="periodic: no net Z over a cycle (pins the pitch)")
+    mean_pitch: float | None = Field(None, description="periodic: pin the mean pitch [rad] "
+                                     "instead of level swimming")
+    horizon: float | None = Field(None, gt=0, description="transient: horizon [s]")
+    final_window: float | None = Field(None, gt=0, description="transient: objective window "
+                                       "at the end of the horizon [s]")
+    variables: Variables = Variables()
+    limits: Limits = Limits()
+    transcription: Transcription = Transcription()
+    solver: Solver = Solver()
+    verification: Verification = Verification()
+    power_smoothing: float = Field(1e-3, gt=0, description="W, in |tau dphi| ~ "
+                                   "sqrt((tau dphi)^2 + eps^2)")
+
+    @model_validator(mode="after")
+    def _consistent(self) -> "OptimizeSpec":
+        # With neutral buoyancy the orbit can be rotated freely: exactly one condition pins
+        # it. Both at once are redundant for symmetric gaits (a mirror-symmetric orbit of zero
+        # mean pitch is level), which breaks the constraint qualification of the NLP.
+        if self.kind == "periodic" and self.level == (self.mean_pitch is not None):
+            raise ValueError("pin the pitch of a periodic gait by exactly one of 'level: true' "
+                             "and 'mean_pitch' (set level: false to pin the mean pitch)")
+        if self.kind == "transient":
+            if self.horizon is None:
+                raise ValueError("a transient problem needs 'horizon' [s]")
+            window = self.final_window or self.horizon
+            if window > self.horizon:
+                raise ValueError(f"final_window {window} s is longer than horizon "
+                                 f"{self.horizon} s")
+        minimising = self.objective != "max_speed"
+        if minimising and self.objective != "max_speed" and self.min_speed is None \
+                and not isinstance(self.objective, Weighted):
+            raise ValueError(f"objective '{self.objective}' needs 'min_speed' (otherwise the "
+                             "optimum is to stand still)")
+        return self

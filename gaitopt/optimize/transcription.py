@@ -1,0 +1,168 @@
+"""Direct multiple shooting of a gait problem: the per-interval function and the joint motion.
+
+The NLP is built as PERFORMANCE.md recommends: one small per-interval function (RK4 substeps,
+energy and moment quadratures, path-constraint values) in SX, ``map``-ped over the K intervals
+in an MX graph; the whole NLP is never expanded.
+
+Two ways to drive the joints, behind one interface (:class:`JointMotion`):
+
+- :class:`IntegratedCPG`: node states are the body states *and* the CPG's oscillator states,
+  integrated with the body (needed from rest; usable for periodic gaits as a cross-check);
+- :class:`ClosedFormCPG`: on its limit cycle the CPG's output is exactly
+  phi_j(t) = 2 R_j cos(2 pi nu t + psi_j) (MODEL.md section 4), so a periodic gait needs only
+  the six body states at the nodes. This is the default for periodic problems, and the
+  verification simulates the full CPG ODE to confirm it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ..model import cpg as cpg_mod
+from ..model.dynamics import SwimmerModel
+from ..model.parameters import Layout
+
+PATH_QUANTITIES = ("tau", "dphi", "phi")
+
+
+def theta_layout(model: SwimmerModel) -> Layout:
+    """The decision parameters: the CPG's frequency, amplitudes, lags, fin phase and alpha."""
+    top = model.topology
+    return Layout((("frequency", 1), ("amplitudes", top.n_joints),
+                   ("phase_lags", max(top.n_body - 1, 0)), ("fin_phase", 1),
+                   ("angle_of_attack", 1)))
+
+
+def model_parameters(model: SwimmerModel, theta, fixed: np.ndarray):
+    """The model's p from theta (symbolic or numeric) and the fixed entries of a reference p.
+
+    Both oscillators of a joint get the same amplitude R_j (no drive asymmetry)."""
+    T = theta_layout(model).split(theta)
+    ref = model.layout.unpack(fixed)
+    return ca.vertcat(T["frequency"], T["amplitudes"], T["amplitudes"], T["phase_lags"],
+                      T["fin_phase"], T["angle_of_attack"], ref["convergence_rate"],
+                      ref["coupling_weight"], fixed[model.layout.slice("rho").start:])
+
+
+def joint_phases(model: SwimmerModel, theta) -> list:
+    top = model.topology
+    T = theta_layout(model).split(theta)
+    return cpg_mod.joint_phases(T["phase_lags"], T["fin_phase"], top.n_body, top.has_fins)
+
+
+def cpg_start(model: SwimmerModel, theta, on_limit_cycle: bool):
+    """CPG state at t = 0: phases at their biases; r = R (limit cycle) or r = 0 (rest)."""
+    T = theta_layout(model).split(theta)
+    psi = joint_phases(model, theta)
+    out = []
+    for j in range(model.topology.n_joints):
+        for side in (0, 1):
+            out += [psi[j] + (math.pi if side else 0.0),
+                    T["amplitudes"][j] if on_limit_cycle else 0, 0]
+    return ca.vertcat(*out)
+
+
+class JointMotion:
+    """How the joints move in the NLP: the node state and its right-hand side."""
+
+    name = "base"
+    n_x: int
+
+    def __init__(self, model: SwimmerModel, p_ref: np.ndarray):
+        self.model, self.p_ref = model, p_ref
+
+    def rhs_outputs(self, x: ca.SX, theta: ca.SX, t: ca.SX) -> tuple[ca.SX, ca.SX]:
+        """(dx/dt, model outputs y) at state x, time t."""
+        raise NotImplementedError
+
+    def full_state(self, x_nodes: np.ndarray, theta: np.ndarray, time: np.ndarray) -> np.ndarray:
+        """The simulator's state (body and CPG) at the nodes, for verification and plots."""
+        raise NotImplementedError
+
+
+class IntegratedCPG(JointMotion):
+    name = "integrated"
+
+    def __init__(self, model, p_ref):
+        super().__init__(model, p_ref)
+        self.n_x = model.n_states
+
+    def rhs_outputs(self, x, theta, t):
+        p = model_parameters(self.model, theta, self.p_ref)
+        return self.model.rhs(x, p), self.model.outputs(x, p)
+
+    def full_state(self, x_nodes, theta, time):
+        return x_nodes
+
+
+class ClosedFormCPG(JointMotion):
+    name = "closed_form"
+    n_x = 6
+
+    def joint_motion(self, theta, t):
+        T = theta_layout(self.model).split(theta)
+        w = 2 * math.pi * T["frequency"]
+        psi = ca.vertcat(*joint_phases(self.model, theta))
+        arg = w * t + psi
+        amp = 2 * T["amplitudes"]
+        return amp * ca.cos(arg), -amp * w * ca.sin(arg), -amp * w * w * ca.cos(arg)
+
+    def rhs_outputs(self, x, theta, t):
+        p = model_parameters(self.model, theta, self.p_ref)
+        phi, dphi, ddphi = self.joint_motion(theta, t)
+        args = (x[:3], x[3:6], phi, dphi, ddphi, p)
+        return self.model.driven_rhs(*args), self.model.driven_outputs(*args)
+
+    def full_state(self, x_nodes, theta, time):
+        """Body states plus the CPG's limit-cycle state at each node time."""
+        start = np.asarray(cpg_start(self.model, theta, on_limit_cycle=True)).ravel()
+        cpg = np.tile(start[:, None], (1, time.size))
+        cpg[0::3] += 2 * math.pi * float(theta[0]) * time[None, :]
+        return np.vstack([x_nodes, cpg])
+
+
+MOTIONS = {"closed_form": ClosedFormCPG, "integrated": IntegratedCPG}
+
+
+def build_interval(motion: JointMotion, substeps: int, power_eps: float) -> ca.Function:
+    """``(x, theta, t0, dt) -> (x_next, energy_abs, moment_sq, path)`` for one interval.
+
+    ``substeps`` RK4 steps of dt / substeps; two quadratures ride along: int sum_j
+    sqrt((tau_j dphi_j)^2 + eps^2) dt (smoothed |joint power|) and int M_Theta^2 dt. ``path``
+    holds (tau, dphi, phi, M_Theta) at the start of every substep, shape (3 n_j + 1, substeps).
+    The robot's physical parameters are folded in as numbers: differentiating with respect to
+    the 70-odd entries of the model's p would inflate the interval's Jacobian a hundredfold.
+    """
+    model = motion.model
+    nx = motion.n_x
+    x = ca.SX.sym("x", nx)
+    theta = ca.SX.sym("theta", theta_layout(model).size)
+    t = ca.SX.sym("t")
+    dx, y = motion.rhs_outputs(x, theta, t)
+    sl = model.output_slices()
+    power = y[sl["joint_power"]]
+    quad = ca.vertcat(ca.sum1(ca.sqrt(power * power + power_eps ** 2)), y[sl["M_Theta"]] ** 2)
+    path = ca.vertcat(*[y[sl[name]] for name in PATH_QUANTITIES], y[sl["M_Theta"]])
+    # one function per stage: the path values come free at the first stage of each substep
+    f_aug = ca.Function("f_aug", [x, theta, t], [ca.vertcat(dx, quad), path], {"cse": True})
+
+    t0, dt = ca.SX.sym("t0"), ca.SX.sym("dt")
+    h = dt / substeps
+    z = ca.vertcat(x, 0, 0)
+    points = []
+    for i in range(substeps):
+        ti = t0 + i * h
+        k1, here = f_aug(z[:nx], theta, ti)
+        points.append(here)
+        k2 = f_aug(z[:nx] + h / 2 * k1[:nx], theta, ti + h / 2)[0]
+        k3 = f_aug(z[:nx] + h / 2 * k2[:nx], theta, ti + h / 2)[0]
+        k4 = f_aug(z[:nx] + h * k3[:nx], theta, ti + h)[0]
+        z = z + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function("interval", [x, theta, t0, dt],
+                       [z[:nx], z[nx], z[nx + 1], ca.horzcat(*points)],
+                       ["x", "theta", "t0", "dt"],
+                       ["x_next", "energy_abs", "moment_sq", "path"], {"cse": True})

@@ -1,0 +1,23 @@
+# Fastest periodic gait of the estimated robot within its servo limits.
+# The gait below (the paper's Fig. 5 gait) is the initial guess and the comparison baseline.
+name: max_speed
+description: Maximise the average forward speed of a periodic, level gait under servo limits.
+robot: robots/ding2011_estimated.yaml
+mode: dolphin
+cpg:
+  amplitude_scales: [0.25, 0.3, 0.35, 0.45, 0.3]   # estimates, as in paper_fig5.yaml
+gait:
+  drive: {left: 5, right: 5}
+  phase_lags: [1.1, 1.1, 1.1]
+optimize:
+  kind: periodic
+  objective: max_speed
+  level: true
+  variables:
+    frequency: {min: 0.5, max: 2.5}        # Hz
+    amplitudes: {min: 0.0, max: 0.5}       # R_j [rad]
+    phase_lags: {min: 0.0, max: 3.1416}    # rad
+    fin_phase: {min: -3.1416, max: 3.1416}
+  limits:
+    joint_angle: 1.0                       # rad; torque and speed: the robot's servos
+  transcription: {intervals: 40, substeps: 1}
