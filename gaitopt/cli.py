@@ -212,6 +212,80 @@ def _positive(text: str) -> float:
     return value
 
 
+def cmd_optimize(args: argparse.Namespace) -> int:
+    """Exit 0: solved and verified; 1: solved but not verified, or the solver failed (the
+    status and diagnostics are written all the same); 2: bad input."""
+    from .optimize.driver import run
+    from .problem import load_problem
+
+    problem = load_problem(args.problem)
+    if problem.spec.optimize is None:
+        raise ProblemError(f"{args.problem}: optimize: missing (the section that defines the "
+                           "optimisation problem)")
+    from .report.animation import MOTION_FILE, save_motion
+    from .report.optimization import report_markdown, write_figures
+    from .simulate import SimulationError, dumps
+
+    out = Path(args.out) if args.out else Path("results") / problem.name
+    with ipopt_progress(problem.name, not args.quiet) as (callback, stage):
+        try:
+            result = run(problem, callback=callback, stage=stage)
+        except SimulationError as exc:
+            _error(f"{args.problem}: {exc}")
+            return EXIT_FAILED
+    data = result.summary()
+    with staged_output(out) as tmp:
+        (tmp / "summary.json").write_text(dumps(data) + "\n")
+        result.verification.orbit.save_csv(tmp / "trajectory.csv")
+        write_figures(result, tmp)
+        save_motion(result.verification.orbit, tmp / MOTION_FILE, mode=problem.spec.mode)
+        (tmp / "report.md").write_text(report_markdown(data, problem.name))
+    sol, comp = result.solution, data["comparison"]
+    if not sol.success:
+        _error(f"{args.problem}: the solver failed ({sol.status} after {sol.iterations} "
+               f"iterations); diagnostics in {out}")
+        return EXIT_FAILED
+    speed = comp["optimised"]["forward_speed"]
+    line = (f"{problem.name}: {data['objective']['name']} -> forward speed "
+            f"{speed * 100:.2f} cm/s (paper gait {comp['paper_gait']['forward_speed'] * 100:.2f}"
+            f"), peak |M_Theta| {comp['optimised']['peak_abs_moment']:.3f} N*m, "
+            f"{sol.iterations} iterations, {sol.solve_time:.2f} s solve -> {out}")
+    print(line)
+    if not result.verification.verified:
+        _error(f"{args.problem}: solved but NOT verified by simulation: "
+               + "; ".join(result.verification.failures))
+        return EXIT_FAILED
+    return EXIT_OK
+
+
+@contextlib.contextmanager
+def ipopt_progress(name: str, enabled: bool = True):
+    """A live line with IPOPT's iteration, objective and infeasibility, and the stage."""
+    if not enabled:
+        yield None, None
+        return
+    from rich.live import Live
+    from rich.text import Text
+
+    state = {"stage": "starting", "line": ""}
+
+    def render() -> Text:
+        return Text(f"{name}: {state['stage']} {state['line']}")
+
+    with Live(render(), console=_stderr_console(), transient=True,
+              refresh_per_second=8) as live:
+        def callback(it: int, objective: float, infeasibility: float) -> None:
+            state["line"] = (f"| iteration {it:4d}  objective {objective: .6e}  "
+                             f"infeasibility {infeasibility:.2e}")
+            live.update(render())
+
+        def stage(text: str) -> None:
+            state["stage"], state["line"] = text, ""
+            live.update(render())
+
+        yield callback, stage
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="gaitopt", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"gaitopt {__version__}")
@@ -233,6 +307,12 @@ def build_parser() -> argparse.ArgumentParser:
     ani.add_argument("--max-seconds", type=_positive, default=None,
                      help="animate only this much simulated time from the start [s]")
     ani.set_defaults(func=cmd_animate)
+
+    opt = sub.add_parser("optimize", help="optimise a gait (IPOPT) and verify it by simulation")
+    opt.add_argument("problem", help="problem YAML file with an optimize: section")
+    opt.add_argument("--out", help="output folder (default: results/<problem name>)")
+    opt.add_argument("--quiet", action="store_true", help="no progress display")
+    opt.set_defaults(func=cmd_optimize)
 
     swp = sub.add_parser("sweep", help="simulate a grid of cases of a sweep problem file")
     swp.add_argument("problem", help="problem YAML file with a sweep: section")

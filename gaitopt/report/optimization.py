@@ -1,0 +1,161 @@
+"""Figures and the comparison report of an optimised gait against the problem's own gait."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from .figures import axis_label
+
+_OPT, _BASE = "tab:red", "tab:blue"
+
+
+def _last_cycle(res, cycles_back: int = 1):
+    n = res.time.size - 1
+    k = res.samples_per_cycle
+    sl = slice(n - k, n + 1) if k else slice(0, n + 1)
+    t = res.time[sl]
+    return sl, (t - t[0]) / (t[-1] - t[0])
+
+
+def overlay_figure(result) -> Figure:
+    """One cycle of the optimum against one steady cycle of the problem's gait."""
+    base, orbit = result.baseline, result.verification.orbit
+    if result.problem.spec.optimize.kind == "transient":
+        return _transient_overlay(result)
+    fig = Figure(figsize=(9, 10), layout="constrained")
+    axes = fig.subplots(4, 1, sharex=True)
+    sb, pb = _last_cycle(base)
+    so, po = slice(None), (orbit.time - orbit.time[0]) / (orbit.time[-1] - orbit.time[0])
+    rows = [("dX", "forward speed"), ("M_Theta", "moment about (X, Z)")]
+    for ax, (name, title) in zip(axes[:2], rows):
+        ax.plot(pb, base[name][sb], color=_BASE, label=f"paper gait ({base.frequency:.2f} Hz)")
+        ax.plot(po, orbit[name][so], color=_OPT, label=f"optimised ({orbit.frequency:.2f} Hz)")
+        ax.set_ylabel(axis_label(orbit, name))
+        ax.set_title(title, loc="left", fontsize=10)
+    ax = axes[2]
+    j = int(np.argmax(np.max(np.abs(orbit.outputs["tau"]), axis=1)))
+    name = orbit.joint_names[j] if orbit.joint_names else f"joint {j + 1}"
+    ax.plot(pb, base.outputs["tau"][j, sb], color=_BASE)
+    ax.plot(po, orbit.outputs["tau"][j, so], color=_OPT)
+    for lim in (-result.limits.torque, result.limits.torque):
+        ax.axhline(lim, color="k", ls=":", lw=1)
+    ax.set_ylabel(f"$\\tau$ {name} [N·m]")
+    ax.set_title(f"servo torque of the most loaded joint ({name}); dotted: limit", loc="left",
+                 fontsize=10)
+    ax = axes[3]
+    ax.plot(pb, np.sum(base.outputs["joint_power"][:, sb], axis=0), color=_BASE)
+    ax.plot(po, np.sum(orbit.outputs["joint_power"][:, so], axis=0), color=_OPT)
+    ax.set_ylabel("total joint power [W]")
+    ax.set_xlabel("phase of the cycle, t / T")
+    axes[0].legend(loc="best", fontsize=9)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    return fig
+
+
+def _transient_overlay(result) -> Figure:
+    base, orbit = result.baseline, result.verification.orbit
+    horizon = orbit.time[-1]
+    fig = Figure(figsize=(9, 7), layout="constrained")
+    axes = fig.subplots(3, 1, sharex=True)
+    keep = base.time <= horizon + 1e-12
+    for ax, name in zip(axes, ("X", "dX", "M_Theta")):
+        ax.plot(base.time[keep], base[name][keep], color=_BASE, label="paper gait")
+        ax.plot(orbit.time, orbit[name], color=_OPT, label="optimised")
+        ax.set_ylabel(axis_label(orbit, name))
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=9)
+    axes[-1].set_xlabel(axis_label(orbit, "t") if "t" in orbit.units else "t [s]")
+    return fig
+
+
+def body_wave_figure(result, phases: int = 8) -> Figure:
+    """Body midline at evenly spaced phases of a cycle, in the frame of J1 and mean pitch."""
+    base, orbit = result.baseline, result.verification.orbit
+    fig = Figure(figsize=(10, 4.2), layout="constrained")
+    axes = fig.subplots(1, 2, sharey=True)
+    sb, _ = _last_cycle(base)
+    for ax, res, sl, title, color in ((axes[0], base, sb, "paper gait", _BASE),
+                                      (axes[1], orbit, slice(None), "optimised", _OPT)):
+        pts = res.points[:, :, sl]
+        idx = np.linspace(0, pts.shape[2] - 1, phases, endpoint=False).astype(int)
+        pitch = float(np.mean(res["Theta"][sl]))
+        c, s = math.cos(-pitch), math.sin(-pitch)
+        n_body = len(res.joint_names) - (1 if "fins" in res.joint_names else 0)
+        chain = slice(0, 2 + n_body)
+        for k, i in enumerate(idx):
+            x = pts[0, chain, i] - pts[0, 1, i]
+            z = pts[1, chain, i] - pts[1, 1, i]
+            xr, zr = c * x - s * z, s * x + c * z
+            ax.plot(xr, zr, "-o", ms=2.5, color=color, alpha=0.25 + 0.75 * k / phases, lw=1.2)
+        ax.set_aspect("equal")
+        ax.set_title(f"{title}: {phases} phases of a cycle ({res.frequency:.2f} Hz)",
+                     fontsize=10)
+        ax.set_xlabel("along the body from J1 [m]")
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("across [m]")
+    return fig
+
+
+def write_figures(result, out_dir: Path) -> list[Path]:
+    out_dir = Path(out_dir)
+    paths = []
+    for name, make in (("overlay.png", overlay_figure), ("body_wave.png", body_wave_figure)):
+        fig = make(result)
+        fig.savefig(out_dir / name, dpi=110)
+        paths.append(out_dir / name)
+    return paths
+
+
+def _fmt(v: float) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "—"
+    return f"{v:.4g}"
+
+
+def report_markdown(summary: dict, problem_name: str) -> str:
+    """The comparison report, built from summary.json's content only."""
+    comp = summary["comparison"]
+    base, opt = comp["paper_gait"], comp["optimised"]
+    rows = [("forward speed", "forward_speed", "m/s"), ("vertical speed", "vertical_speed", "m/s"),
+            ("frequency", "frequency", "Hz"), ("peak \\|M_Θ\\|", "peak_abs_moment", "N·m"),
+            ("RMS M_Θ", "rms_moment", "N·m"), ("peak servo torque", "peak_servo_torque", "N·m"),
+            ("peak joint speed", "peak_joint_speed", "rad/s"),
+            ("energy per cycle (∫Σ\\|τφ̇\\|)", "energy_per_cycle", "J"),
+            ("cost of transport E/(m g d)", "cost_of_transport", "—")]
+    ver = summary["verification"]
+    lines = [f"# {problem_name}: optimised gait vs the paper's gait", "",
+             f"Generated by `gaitopt optimize {summary['problem_file']}` (gaitopt "
+             f"{summary['gaitopt_version']}). Status: **{summary['status']}** "
+             f"(IPOPT: {summary['solver']['return_status']}, "
+             f"{summary['solver']['iterations']} iterations, "
+             f"{summary['solver']['solve_time_s']:.2f} s solve, "
+             f"{summary['solver']['build_time_s']:.2f} s build).", "",
+             f"Objective: `{summary['objective']['name']}`. The paper gait is the problem's own "
+             "gait, simulated from rest until steady (last 3 cycles); the optimum is its "
+             "periodic orbit simulated by CVODES (the verification run).", "",
+             "| quantity | paper gait | optimised | unit |", "|---|---|---|---|"]
+    lines += [f"| {label} | {_fmt(base[key])} | {_fmt(opt[key])} | {unit} |"
+              for label, key, unit in rows]
+    lines += ["", "## Optimal CPG parameters", "", "| parameter | value | unit |", "|---|---|---|"]
+    units = summary["parameter_units"]
+    for name, values in summary["parameters"].items():
+        shown = ", ".join(f"{v:.4g}" for v in values)
+        lines.append(f"| {name} | {shown} | {units.get(name, '')} |")
+    lines += ["", f"Active constraints: {', '.join(summary['active_constraints']) or 'none'}.",
+              "", "## Verification", "",
+              "The optimum re-simulated with CVODES (full CPG ODE, not the NLP's RK4) on a grid "
+              f"finer than the shooting grid. Verified: **{ver['verified']}**.", "",
+              "| check | value | tolerance |", "|---|---|---|"]
+    for key, value in ver["figures"].items():
+        tol = ver["tolerances"].get(key)
+        lines.append(f"| {key} | {_fmt(value)} | {_fmt(tol) if tol is not None else ''} |")
+    if ver["failures"]:
+        lines += ["", "Failed: " + "; ".join(ver["failures"])]
+    lines += ["", "## Figures", "", "![overlay](overlay.png)", "", "![body wave](body_wave.png)",
+              ""]
+    return "\n".join(lines)
