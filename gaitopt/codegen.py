@@ -49,29 +49,27 @@ def compiled(fun: ca.Function, *, flags: str = "-O2") -> ca.Function:
                           RuntimeWarning, stacklevel=2)
             _WARNED = True
         return fun
-    opts = {"with_header": False}
-    gen = ca.CodeGenerator(f"{fun.name()}.c", opts)
+    gen = ca.CodeGenerator(f"{fun.name()}.c", {"with_header": False})
     gen.add(fun)
     with tempfile.TemporaryDirectory() as tmp:
-        cwd = os.getcwd()
-        try:
-            os.chdir(tmp)
-            gen.generate()
-            source = Path(tmp, f"{fun.name()}.c").read_text()
-        finally:
-            os.chdir(cwd)
+        gen.generate(tmp + os.sep)          # a prefix: no chdir, which is process-wide
+        source = Path(tmp, f"{fun.name()}.c").read_text()
     key = hashlib.sha256((source + flags + ca.__version__).encode()).hexdigest()[:16]
     lib = cache_dir() / f"{fun.name()}_{key}.so"
     if not lib.exists():
         with tempfile.TemporaryDirectory() as tmp:
             src = Path(tmp, f"{fun.name()}.c")
             src.write_text(source)
-            out = Path(tmp, lib.name)
-            cmd = [cc, *flags.split(), "-shared", "-fPIC", str(src), "-o", str(out), "-lm"]
+            # compile beside the cache entry, then rename: atomic on one file system, so a
+            # concurrent process never loads a half-written library
+            fd, partial = tempfile.mkstemp(suffix=".so.part", dir=lib.parent)
+            os.close(fd)
+            cmd = [cc, *flags.split(), "-shared", "-fPIC", str(src), "-o", partial, "-lm"]
             proc = subprocess.run(cmd, capture_output=True, text=True)
             if proc.returncode != 0:
+                os.unlink(partial)
                 raise RuntimeError(f"compiling {fun.name()} failed: {proc.stderr.strip()[:500]}")
-            shutil.move(str(out), lib)   # atomic on one file system: no half-written cache
+            os.replace(partial, lib)
     # Finite differences stand in for derivatives that were not compiled: a solver that only
     # builds a Jacobian (CVODES with functional iteration does) never evaluates them.
     return ca.external(fun.name(), str(lib), {"enable_fd": True})

@@ -1,0 +1,26 @@
+# Fastest start: from rest (the paper's Fig. 5 start), maximise the average forward speed over
+# the last second of a 3 s horizon, within the servo limits. The CPG's oscillators are
+# integrated with the body at the shooting nodes (a start from rest is not on the limit cycle).
+name: max_speed_from_rest
+description: Transient gait from rest; maximise the average forward speed over t = 2..3 s.
+robot: robots/ding2011_estimated.yaml
+mode: dolphin
+cpg:
+  amplitude_scales: [0.25, 0.3, 0.35, 0.45, 0.3]   # estimates, as in paper_fig5.yaml
+gait:
+  drive: {left: 5, right: 5}
+  phase_lags: [1.1, 1.1, 1.1]
+optimize:
+  kind: transient
+  objective: max_speed
+  horizon: 3.0                             # s
+  final_window: 1.0                        # s
+  variables:
+    frequency: {min: 0.5, max: 2.5}        # Hz
+    amplitudes: {min: 0.0, max: 0.5}       # R_j [rad]
+    phase_lags: {min: 0.0, max: 3.1416}    # rad
+    fin_phase: {min: -3.1416, max: 3.1416}
+  limits:
+    joint_angle: 1.0                       # rad; torque and speed: the robot's servos
+  transcription: {intervals: 60, substeps: 2, cpg: integrated}
+  verification: {settle_cycles: 0}

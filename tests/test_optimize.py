@@ -1,0 +1,177 @@
+"""Gait optimisation: agreement with brute force, verification with teeth, shipped problems.
+
+Tolerances. The NLP integrates with RK4 on the shooting grid and checks the path constraints
+at the substep starts; the verification re-simulates with CVODES (rtol 1e-9). With 40
+intervals of 2 substeps (h ~ 6 ms at 2 Hz) RK4's error in the average speed is ~1e-5
+relative, and a torque peak between two check points can exceed the sampled one by ~(pi h nu)^2
+/ 2 ~ 0.1 %. Agreement with a brute-force scan is asked to 1 %, which also covers the scan's
+own interpolation.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+import yaml
+
+from gaitopt.cli import main
+from gaitopt.optimize.driver import run
+
+from .conftest import PROBLEMS, make_problem
+
+FIXED_SHAPE = {"amplitudes": {"fixed": True}, "phase_lags": {"fixed": True},
+               "fin_phase": {"fixed": True}}
+
+
+def _bisect_frequency(torque_limit: float, lo: float, hi: float) -> tuple[float, float]:
+    """Brute force by forward simulation: the highest frequency whose settled gait keeps
+    |tau| <= limit (torque grows with frequency), and its speed."""
+    from gaitopt.simulate import simulate
+
+    def settled(nu):
+        problem = make_problem("max_speed.yaml", gait={"frequency": nu},
+                               simulation={"duration": 40.0 / nu})   # 40 cycles: settled
+        res = simulate(problem)
+        w = res.window(3)
+        return float(np.max(np.abs(res.outputs["tau"][:, w]))), res.average_speed(3)["forward"]
+
+    for _ in range(14):
+        mid = 0.5 * (lo + hi)
+        if settled(mid)[0] <= torque_limit:
+            lo = mid
+        else:
+            hi = mid
+    return lo, settled(lo)[1]
+
+
+@pytest.mark.slow
+def test_nlp_optimum_agrees_with_a_brute_force_scan():
+    """Max speed over the frequency alone, with a binding torque limit."""
+    limit = 0.6
+    problem = make_problem("max_speed.yaml", optimize={
+        "variables": {**FIXED_SHAPE, "frequency": {"min": 0.5, "max": 3.0}},
+        "limits": {"torque": limit}, "transcription": {"intervals": 40, "substeps": 2},
+        "verification": {"settle_cycles": 0}})
+    result = run(problem)
+    assert result.verified, result.verification.failures
+    nu_nlp = float(result.solution.theta["frequency"][0])
+    speed_nlp = result.solution.metrics["speed"]
+    assert "tau_limit" in result.solution.active
+    nu_scan, speed_scan = _bisect_frequency(limit, 1.0, 3.0)
+    assert nu_nlp == pytest.approx(nu_scan, rel=1e-2)
+    assert speed_nlp == pytest.approx(speed_scan, rel=1e-2)
+
+
+def test_verification_flags_a_too_coarse_integrator():
+    """4 intervals of one RK4 step per cycle (h = T/4): the NLP's dynamics are wrong and the
+    independent simulation must say so."""
+    problem = make_problem("max_speed.yaml", optimize={
+        "transcription": {"intervals": 4, "substeps": 1},
+        "solver": {"max_iter": 300}, "verification": {"settle_cycles": 0}})
+    result = run(problem)
+    assert result.solved
+    assert not result.verification.verified
+    assert any("node_deviation" in f or "objective" in f for f in result.verification.failures)
+
+
+@pytest.fixture(scope="module")
+def max_speed(tmp_path_factory):
+    out = tmp_path_factory.mktemp("max_speed")
+    code = main(["optimize", str(PROBLEMS / "max_speed.yaml"), "--out", str(out), "--quiet"])
+    return code, out, json.loads((out / "summary.json").read_text())
+
+
+def test_max_speed_is_verified_faster_than_the_paper_gait_and_within_limits(max_speed):
+    code, out, summary = max_speed
+    assert code == 0
+    assert summary["status"] == "verified"
+    comp = summary["comparison"]
+    assert comp["optimised"]["forward_speed"] >= comp["paper_gait"]["forward_speed"]
+    fig = summary["verification"]["figures"]
+    tol = summary["verification"]["tolerances"]["max_limit_violation_rel"]
+    for key in ("peak_torque_over_limit", "peak_joint_speed_over_limit",
+                "peak_joint_angle_over_limit"):
+        assert fig[key] <= 1 + tol
+    # started from rest, the optimised CPG settles onto the optimised orbit
+    assert fig["settled_speed_rel_difference"] < 1e-2
+    for name in ("report.md", "overlay.png", "body_wave.png", "trajectory.csv",
+                 "animation.npz"):
+        assert (out / name).stat().st_size > 0
+    report = (out / "report.md").read_text()
+    assert "| forward speed |" in report and "Verified: **True**" in report
+
+
+@pytest.mark.slow
+def test_min_peak_moment_meets_the_speed_with_a_lower_peak(tmp_path):
+    out = tmp_path / "out"
+    code = main(["optimize", str(PROBLEMS / "min_peak_moment.yaml"), "--out", str(out),
+                 "--quiet"])
+    summary = json.loads((out / "summary.json").read_text())
+    assert code == 0, summary["verification"]["failures"]
+    comp = summary["comparison"]
+    target = yaml.safe_load((PROBLEMS / "min_peak_moment.yaml").read_text())["optimize"][
+        "min_speed"]
+    assert comp["optimised"]["forward_speed"] >= target * (1 - 1e-3)
+    assert comp["optimised"]["peak_abs_moment"] < comp["paper_gait"]["peak_abs_moment"]
+
+
+def test_unreachable_speed_fails_cleanly_with_exit_1(tmp_path, capsys):
+    raw = yaml.safe_load((PROBLEMS / "min_peak_moment.yaml").read_text())
+    raw["optimize"]["min_speed"] = 5.0                  # m/s: far beyond the servos
+    raw["optimize"]["transcription"] = {"intervals": 12, "substeps": 1}
+    raw["optimize"]["solver"] = {"max_iter": 150}
+    raw["robot"] = str((PROBLEMS / raw["robot"]).resolve())
+    path = tmp_path / "fast.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    out = tmp_path / "out"
+    code = main(["optimize", str(path), "--out", str(out), "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 1
+    assert len(err) == 1 and "Traceback" not in err[0]
+    assert "solver failed" in err[0] or "NOT verified" in err[0]
+    summary = json.loads((out / "summary.json").read_text())   # diagnostics still written
+    assert summary["status"] != "verified"
+
+
+@pytest.mark.parametrize("change, words", [
+    ({"variables": {"frequency": {"min": 2.0, "max": 1.0}}}, ["optimize.variables.frequency",
+                                                              "greater than max"]),
+    ({"kind": "transient"}, ["horizon"]),
+    ({"objective": "min_energy_per_distance"}, ["min_speed"]),
+    ({"objective": "max_sped"}, ["optimize.objective"]),
+    ({"mean_pitch": 0.1}, ["exactly one"]),
+    ({"transcription": {"intervals": 2}}, ["optimize.transcription.intervals"]),
+])
+def test_contradictory_or_bad_optimize_input_exits_2(tmp_path, capsys, change, words):
+    raw = yaml.safe_load((PROBLEMS / "max_speed.yaml").read_text())
+    raw["optimize"].update(change)
+    raw["robot"] = str((PROBLEMS / raw["robot"]).resolve())
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    code = main(["optimize", str(path), "--out", str(tmp_path / "out"), "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2
+    assert len(err) == 1 and err[0].startswith("gaitopt: error: ")
+    for word in words:
+        assert word in err[0]
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.slow
+def test_closed_form_and_integrated_cpg_transcriptions_agree():
+    """Two transcriptions of the same periodic problem: the CPG's closed-form limit cycle
+    against its ODE integrated at the nodes. Same RK4 grid, so the optima agree to the
+    solver tolerance plus the CPG's residual convergence (exactly on its limit cycle: 0)."""
+    opt = {"transcription": {"intervals": 20, "substeps": 2},
+           "verification": {"settle_cycles": 0}}
+    a = run(make_problem("max_speed.yaml", optimize={**opt, "transcription": {
+        **opt["transcription"], "cpg": "closed_form"}}))
+    b = run(make_problem("max_speed.yaml", optimize={**opt, "transcription": {
+        **opt["transcription"], "cpg": "integrated"}}))
+    assert a.solved and b.solved
+    assert a.solution.metrics["speed"] == pytest.approx(b.solution.metrics["speed"], rel=1e-4)
+    assert math.isclose(a.solution.theta["frequency"][0], b.solution.theta["frequency"][0],
+                        rel_tol=1e-3)
