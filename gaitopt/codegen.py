@@ -16,6 +16,7 @@ import subprocess
 import tempfile
 import warnings
 from pathlib import Path
+from typing import Callable
 
 import casadi as ca
 
@@ -39,37 +40,74 @@ def compiler() -> str | None:
 def compiled(fun: ca.Function, *, flags: str = "-O2") -> ca.Function:
     """A compiled copy of ``fun`` (same name and signature), or ``fun`` itself without gcc.
 
-    Only the function itself is compiled (no derivatives): it is meant for forward simulation.
+    Only the function itself is compiled (no derivatives); the cache key is its C code.
     """
-    global _WARNED
-    cc = compiler()
-    if cc is None:
-        if not _WARNED:
-            warnings.warn("no C compiler found: using CasADi's virtual machine (slower)",
-                          RuntimeWarning, stacklevel=2)
-            _WARNED = True
+    if compiler() is None:
+        _warn_once()
         return fun
+    source = _source(fun)
+    return _load(fun.name(), _build(fun.name(), source, _key(source + flags), flags))
+
+
+def compiled_lazy(name: str, key_text: str, make: "Callable[[], ca.Function]", *,
+                  flags: str = "-O1") -> ca.Function:
+    """Like :func:`compiled` for a function that is expensive to even build symbolically
+    (e.g. a Hessian): the cache key is ``key_text`` (say, the serialised function it derives
+    from), so a cache hit skips building it. Returns ``make()`` uncompiled without gcc."""
+    if compiler() is None:
+        _warn_once()
+        return make()
+    lib = cache_dir() / f"{name}_{_key(key_text + flags)}.so"
+    if not lib.exists():
+        fun = make()
+        if fun.name() != name:
+            raise ValueError(f"make() built '{fun.name()}', expected '{name}'")
+        _build(name, _source(fun), _key(key_text + flags), flags)
+    return _load(name, lib)
+
+
+def _warn_once() -> None:
+    global _WARNED
+    if not _WARNED:
+        warnings.warn("no C compiler found: using CasADi's virtual machine (slower)",
+                      RuntimeWarning, stacklevel=3)
+        _WARNED = True
+
+
+def _key(text: str) -> str:
+    return hashlib.sha256((text + ca.__version__).encode()).hexdigest()[:16]
+
+
+def _source(fun: ca.Function) -> str:
     gen = ca.CodeGenerator(f"{fun.name()}.c", {"with_header": False})
     gen.add(fun)
     with tempfile.TemporaryDirectory() as tmp:
         gen.generate(tmp + os.sep)          # a prefix: no chdir, which is process-wide
-        source = Path(tmp, f"{fun.name()}.c").read_text()
-    key = hashlib.sha256((source + flags + ca.__version__).encode()).hexdigest()[:16]
-    lib = cache_dir() / f"{fun.name()}_{key}.so"
-    if not lib.exists():
-        with tempfile.TemporaryDirectory() as tmp:
-            src = Path(tmp, f"{fun.name()}.c")
-            src.write_text(source)
-            # compile beside the cache entry, then rename: atomic on one file system, so a
-            # concurrent process never loads a half-written library
-            fd, partial = tempfile.mkstemp(suffix=".so.part", dir=lib.parent)
-            os.close(fd)
-            cmd = [cc, *flags.split(), "-shared", "-fPIC", str(src), "-o", partial, "-lm"]
-            proc = subprocess.run(cmd, capture_output=True, text=True)
-            if proc.returncode != 0:
-                os.unlink(partial)
-                raise RuntimeError(f"compiling {fun.name()} failed: {proc.stderr.strip()[:500]}")
-            os.replace(partial, lib)
+        return Path(tmp, f"{fun.name()}.c").read_text()
+
+
+def _build(name: str, source: str, key: str, flags: str) -> Path:
+    lib = cache_dir() / f"{name}_{key}.so"
+    if lib.exists():
+        return lib
+    cc = compiler()
+    with tempfile.TemporaryDirectory() as tmp:
+        src = Path(tmp, f"{name}.c")
+        src.write_text(source)
+        # compile beside the cache entry, then rename: atomic on one file system, so a
+        # concurrent process never loads a half-written library
+        fd, partial = tempfile.mkstemp(suffix=".so.part", dir=lib.parent)
+        os.close(fd)
+        cmd = [cc, *flags.split(), "-shared", "-fPIC", str(src), "-o", partial, "-lm"]
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        if proc.returncode != 0:
+            os.unlink(partial)
+            raise RuntimeError(f"compiling {name} failed: {proc.stderr.strip()[:500]}")
+        os.replace(partial, lib)
+    return lib
+
+
+def _load(name: str, lib: Path) -> ca.Function:
     # Finite differences stand in for derivatives that were not compiled: a solver that only
     # builds a Jacobian (CVODES with functional iteration does) never evaluates them.
-    return ca.external(fun.name(), str(lib), {"enable_fd": True})
+    return ca.external(name, str(lib), {"enable_fd": True})

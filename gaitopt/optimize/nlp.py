@@ -14,7 +14,7 @@ from ..model.dynamics import SwimmerModel
 from ..model.parameters import Layout
 from .spec import OptimizeSpec, Weighted
 from .transcription import (MOTIONS, PATH_QUANTITIES, build_interval, cpg_start,
-                            model_parameters, theta_layout)
+                            model_parameters, node_function, theta_layout)
 
 
 class OptimizationError(RuntimeError):
@@ -56,6 +56,17 @@ class NLPSolution:
 class GaitNLP:
     """Multiple-shooting NLP of a periodic or transient gait problem.
 
+    Decision vector w (named blocks, see :attr:`wl`): theta (the CPG parameters), the node
+    states X (n_x, K + 1), the window integrals E = int sum|tau dphi| and S = int M^2, the
+    epigraph variable of a peak-moment objective, and per-interval copies of theta.
+
+    Every constraint is *linear* in the interval outputs Y_k = G(z_k) (z_k = (x_k, theta_k)),
+    and the objective does not involve them; so the Lagrangian's Hessian is the sum of the
+    per-interval Hessians of mu_k' G(z_k) (mu_k the multipliers carried over to Y_k) and the
+    small Hessian of the rest. With ``derivatives: compiled`` those per-interval derivatives
+    are compiled to C once (cached) and assembled here (PERFORMANCE.md: compile small
+    functions with their derivatives, never the whole NLP).
+
     Parameters
     ----------
     model : SwimmerModel
@@ -63,6 +74,8 @@ class GaitNLP:
     p_ref : ndarray
         Model parameter vector of the reference gait (the fixed entries are taken from it).
     limits : Limits
+    x_start : ndarray, optional
+        Start state of a transient problem (body; the CPG starts from rest).
     """
 
     def __init__(self, model: SwimmerModel, spec: OptimizeSpec, p_ref: np.ndarray,
@@ -77,30 +90,36 @@ class GaitNLP:
                              "(limit cycle) does not apply; use cpg: integrated")
         self.motion = MOTIONS[cpg](model, p_ref)
         self.tl: Layout = theta_layout(model)
-        nx = self.motion.n_x
+        nx, nth = self.motion.n_x, self.tl.size
+        self.n_x = nx
         self.interval = build_interval(self.motion, spec.transcription.substeps,
                                        spec.power_smoothing)
+        self.node = node_function(self.interval, nx, nth, self.periodic)
+        self.has_peak = self._needs_peak()
+        self.wl = Layout((("theta", nth), ("X", nx * (K + 1)), ("E", 1), ("S", 1),
+                          ("peak", int(self.has_peak)), ("lifted", nth * K)))
+        w = ca.MX.sym("w", self.wl.size)
+        W = self.wl.split(w)
+        theta = W["theta"]
+        X = ca.reshape(W["X"], nx, K + 1)
+        lifted = ca.reshape(W["lifted"], nth, K)
+        E, S = W["E"], W["S"]
+        peak = W["peak"] if self.has_peak else None
+        nu = self.tl.split(theta)["frequency"]
 
-        theta = ca.MX.sym("theta", self.tl.size)
-        X = ca.MX.sym("X", nx, K + 1)
-        peak = ca.MX.sym("peak") if self._needs_peak() else None
-        T = self.tl.split(theta)
-        nu = T["frequency"]
-        horizon = 1 / nu if self.periodic else spec.horizon
-        # Lifting: each interval gets its own copy of theta, tied by linear equalities, so
-        # that the Lagrangian's Hessian is block-diagonal over the intervals (global
-        # parameters otherwise couple every block; casiopeia issue 8, PERFORMANCE.md).
-        lifted = ca.MX.sym("theta_k", self.tl.size, K)
-        fraction = ca.DM(np.arange(K)[None, :] / K)
+        # interval outputs, as a placeholder Y: every use below is linear in it
+        n_path = self.interval.size1_out(3)
+        substeps = self.interval.size2_out(3)
+        self.n_y = ny = nx + 2 + n_path * substeps
+        Y = ca.MX.sym("Y", ny, K)
+        x_next, e_abs, m_sq = Y[:nx, :], Y[nx, :], Y[nx + 1, :]
+        path = Y[nx + 2:, :]                    # column k: vec of (n_path, substeps)
         if self.periodic:
-            t_nodes = fraction / lifted[0, :]
-            dts = 1 / (K * lifted[0, :])
+            self.C = ca.DM(np.vstack([np.arange(K) / K, np.full(K, 1 / K)]))
         else:
-            t_nodes = fraction * spec.horizon
-            dts = ca.DM.ones(1, K) * spec.horizon / K
-
-        step = self.interval.map(K, "serial")
-        x_next, e_abs, m_sq, path = step(X[:, :K], lifted, t_nodes, dts)
+            h = spec.horizon / K
+            self.C = ca.DM(np.vstack([np.arange(K) * h, np.full(K, h)]))
+        self.Z = ca.vertcat(X[:, :K], lifted)     # the node functions' inputs, (n_z, K)
 
         g, lbg, ubg, names = [], [], [], []
 
@@ -111,16 +130,21 @@ class GaitNLP:
             ubg.append(np.full(expr.numel(), hi))
             names.extend([name] * expr.numel())
 
+        # Lifting: each interval gets its own copy of theta, tied by linear equalities, so
+        # the Hessian is block-diagonal over the intervals (casiopeia issue 8).
         add(lifted - ca.repmat(theta, 1, K), 0, 0, "lifting")
         add(x_next - X[:, 1:], 0, 0, "continuity")
         nj = model.topology.n_joints
         scale = {"tau": limits.torque, "dphi": limits.joint_speed, "phi": limits.joint_angle}
-        for i, qty in enumerate(PATH_QUANTITIES):
-            add(path[i * nj: (i + 1) * nj, :] / scale[qty], -1, 1, f"{qty}_limit")
-        moment = path[len(PATH_QUANTITIES) * nj, :]
+        rows = [ca.vertcat(*[path[s * n_path + i, :] for s in range(substeps)])
+                for i in range(n_path)]          # row i of path at every substep point
+        for q, qty in enumerate(PATH_QUANTITIES):
+            for j in range(nj):
+                add(rows[q * nj + j] / scale[qty], -1, 1, f"{qty}_limit")
+        moment = rows[len(PATH_QUANTITIES) * nj]  # (substeps, K)
 
         if self.periodic:
-            # pin the translations (X, Z) and, with neutral buoyancy, the free mean pitch
+            # pin the translations (X, Z); level swimming or the mean pitch pins the rotation
             add(X[0:2, 0], 0, 0, "start_position")
             if nx > 6:
                 add(X[6:, 0] - cpg_start(model, theta, on_limit_cycle=True), 0, 0,
@@ -132,7 +156,7 @@ class GaitNLP:
             add(X[repeat, K] - X[repeat, 0], 0, 0, "periodicity")
             if spec.mean_pitch is not None:
                 add(ca.sum2(X[2, :K]) / K, spec.mean_pitch, spec.mean_pitch, "mean_pitch")
-            first, window = 0, horizon
+            first, window = 0, 1 / nu
         else:
             if x_start is None:
                 raise ValueError("a transient problem needs its start state")
@@ -142,33 +166,31 @@ class GaitNLP:
             window = spec.final_window or spec.horizon
             first = K - int(round(window / spec.horizon * K))
         self.window_first = first
+        add(E - ca.sum2(e_abs[first:]), 0, 0, "energy_integral")
+        add(S - ca.sum2(m_sq[first:]), 0, 0, "moment_integral")
         distance = X[0, K] - X[0, first]
         speed = distance / window
-        window_energy = ca.sum2(e_abs[first:])
-        window_msq = ca.sum2(m_sq[first:]) / window
         if spec.min_speed is not None:
             add(speed, spec.min_speed, math.inf, "min_speed")
         if peak is not None:
-            add(moment[first:] - peak, -math.inf, 0, "peak_moment_epigraph")
-            add(moment[first:] + peak, 0, math.inf, "peak_moment_epigraph")
+            add(moment[:, first:] - peak, -math.inf, 0, "peak_moment_epigraph")
+            add(moment[:, first:] + peak, 0, math.inf, "peak_moment_epigraph")
 
-        metrics = {"speed": speed, "rms_moment": ca.sqrt(window_msq),
-                   "energy_per_distance": window_energy / distance,
-                   "energy_per_cycle": window_energy / window / nu,
-                   "peak_moment": ca.mmax(ca.fabs(moment[first:]))}
-        w = ca.vertcat(theta, ca.vec(X), *([peak] if peak is not None else []),
-                       ca.vec(lifted))
-        self.metrics_fun = ca.Function("metrics", [w], [ca.vertcat(*metrics.values())])
+        self.objective_terms = {"max_speed": -speed, "min_peak_moment": peak,
+                                "min_rms_moment": ca.sqrt(S / window),
+                                "min_energy_per_distance": E / distance}
+        metrics = {"speed": speed, "rms_moment": ca.sqrt(S / window),
+                   "energy_per_distance": E / distance, "energy_per_cycle": E / window / nu,
+                   "peak_moment": ca.mmax(ca.fabs(moment[:, first:]))}
+        self.w, self.Y = w, Y
+        self.g_of = ca.Function("g_of", [w, Y], [ca.vertcat(*g)])
+        self.Y_of = self.node.map(K)(self.Z, self.C)
+        self.g = self.g_of(w, self.Y_of)
+        self.metrics_fun = ca.Function("metrics", [w], [ca.Function(
+            "m", [w, Y], [ca.vertcat(*metrics.values())])(w, self.Y_of)])
         self.metric_names = list(metrics)
-        self.objective_terms = {"max_speed": -speed,
-                                "min_peak_moment": peak if peak is not None else None,
-                                "min_rms_moment": ca.sqrt(window_msq),
-                                "min_energy_per_distance": metrics["energy_per_distance"]}
-        self.w, self.g = w, ca.vertcat(*g)
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
         self.g_names = names
-        self.has_peak = peak is not None
-        self.n_x = nx
         self.build_time = time.perf_counter() - t0
 
     def _needs_peak(self) -> bool:
@@ -183,18 +205,19 @@ class GaitNLP:
         lo = np.full(self.w.numel(), -np.inf)
         hi = np.full(self.w.numel(), np.inf)
         ref = self.theta_from_p(self.p_ref)
+        th = self.wl.slice("theta")
         for name, _ in self.tl.entries:
             b = getattr(V, name)
             sl = self.tl.slice(name)
+            sl = slice(th.start + sl.start, th.start + sl.stop)
             if b.fixed:
-                lo[sl] = hi[sl] = ref[sl]
+                lo[sl] = hi[sl] = ref[self.tl.slice(name)]
                 continue
             if b.min is not None:
                 lo[sl] = b.min
             if b.max is not None:
                 hi[sl] = b.max
-        if self.has_peak:   # the lifted copies follow: free, tied to theta by equalities
-            lo[self.w.numel() - self.tl.size * self.K - 1] = 0.0
+        lo[self.wl.slice("peak")] = 0.0   # the lifted copies stay free: tied by equalities
         return lo, hi
 
     def theta_from_p(self, p: np.ndarray) -> np.ndarray:
@@ -203,18 +226,21 @@ class GaitNLP:
                              "phase_lags": G["phase_lags"], "fin_phase": G["fin_phase"],
                              "angle_of_attack": G["angle_of_attack"]})
 
-    def pack(self, theta: np.ndarray, states: np.ndarray, peak: float | None = None) -> np.ndarray:
-        parts = [theta, states.ravel(order="F")]
+    def pack(self, theta: np.ndarray, states: np.ndarray) -> np.ndarray:
+        """w from theta and node states; the integrals and the epigraph from their values."""
+        w = self.wl.pack({"theta": theta, "X": states.ravel(order="F"), "E": 0.0, "S": 0.0,
+                          "peak": [1.0] * int(self.has_peak), "lifted": np.tile(theta, self.K)})
+        Y = np.asarray(ca.Function("Y", [self.w], [self.Y_of])(w))
+        nx, first = self.n_x, self.window_first
+        w[self.wl.slice("E")] = np.sum(Y[nx, first:])
+        w[self.wl.slice("S")] = np.sum(Y[nx + 1, first:])
         if self.has_peak:
-            parts.append([peak if peak is not None else 1.0])
-        parts.append(np.tile(theta, self.K))
-        return np.concatenate(parts)
+            w[self.wl.slice("peak")] = self.metrics(w)["peak_moment"]
+        return w
 
     def unpack(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        n = self.tl.size
-        nx, K = self.n_x, self.K
-        states = w[n: n + nx * (K + 1)].reshape((nx, K + 1), order="F")
-        return w[:n], states
+        W = self.wl.unpack(w)
+        return W["theta"], W["X"].reshape((self.n_x, self.K + 1), order="F")
 
     def metrics(self, w: np.ndarray) -> dict[str, float]:
         values = np.asarray(self.metrics_fun(w)).ravel()
@@ -232,6 +258,14 @@ class GaitNLP:
                        for name, weight in obj.terms.items())
         return self.objective_terms[obj]
 
+    def derivatives_mode(self) -> str:
+        mode = self.spec.solver.derivatives
+        if mode == "auto":
+            from ..codegen import compiler
+            small = self.motion.name == "closed_form"
+            mode = "compiled" if small and compiler() is not None else "automatic"
+        return mode
+
     def solve(self, w0: np.ndarray, callback: IterationCallback | None = None) -> NLPSolution:
         t0 = time.perf_counter()
         sv = self.spec.solver
@@ -242,7 +276,11 @@ class GaitNLP:
         if callback is not None:
             cb = _Progress(self.w.numel(), self.g.numel(), self.lbg, self.ubg, callback)
             opts["iteration_callback"] = cb
-        nlp = {"x": self.w, "f": self.objective(w0), "g": self.g}
+        f = self.objective(w0)
+        if self.derivatives_mode() == "compiled":
+            from .derivatives import nlp_derivatives
+            opts.update(nlp_derivatives(self, f))
+        nlp = {"x": self.w, "f": f, "g": self.g}
         solver = ca.nlpsol("gait", "ipopt", nlp, opts)
         build = self.build_time + time.perf_counter() - t0
         lo, hi = self.bounds()
@@ -272,7 +310,7 @@ class GaitNLP:
                            abs(value - b) < tol * max(1, abs(b))):
                 found.add(name)
         for name, _ in self.tl.entries:
-            sl = self.tl.slice(name)
+            sl = self.tl.slice(name)     # theta comes first in w
             for k, (v, a, b) in enumerate(zip(w[sl], lo[sl], hi[sl])):
                 if a != b and (abs(v - a) < 1e-5 * max(1, abs(a)) or
                                abs(v - b) < 1e-5 * max(1, abs(b))):

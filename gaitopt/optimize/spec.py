@@ -73,6 +73,11 @@ class Solver(_Frozen):
     tol: float = Field(1e-8, gt=0)
     hessian: Literal["exact", "limited-memory"] = "exact"
     print_level: int = Field(0, ge=0, le=12)
+    derivatives: Literal["auto", "compiled", "automatic"] = Field(
+        "auto", description="compiled: per-interval derivatives compiled to C (cached; the "
+        "first build of a problem runs gcc for a few seconds to a minute); automatic: "
+        "CasADi's AD on its virtual machine; auto: compiled for the closed-form CPG when a C "
+        "compiler exists, else automatic")
 
 
 class Verification(_Frozen):

@@ -166,3 +166,18 @@ def build_interval(motion: JointMotion, substeps: int, power_eps: float) -> ca.F
                        [z[:nx], z[nx], z[nx + 1], ca.horzcat(*points)],
                        ["x", "theta", "t0", "dt"],
                        ["x_next", "energy_abs", "moment_sq", "path"], {"cse": True})
+
+
+def node_function(interval: ca.Function, n_x: int, n_theta: int, periodic: bool) -> ca.Function:
+    """``G(z, c) -> Y``: one interval as a function of z = (x_k, theta_k) only.
+
+    c = (c0, c1) are numbers: for a periodic gait t0 = c0 / nu and dt = c1 / nu (c0 = k / K,
+    c1 = 1 / K), so the period is a decision variable; for a transient t0 = c0, dt = c1.
+    Y stacks (x_next, energy_abs, moment_sq, vec(path)). The code does not depend on K.
+    """
+    z, c = ca.SX.sym("z", n_x + n_theta), ca.SX.sym("c", 2)
+    x, theta = z[:n_x], z[n_x:]
+    t0, dt = (c[0] / theta[0], c[1] / theta[0]) if periodic else (c[0], c[1])
+    outs = interval(x, theta, t0, dt)
+    return ca.Function("node", [z, c], [ca.vertcat(*[ca.vec(o) for o in outs])], ["z", "c"],
+                       ["Y"], {"cse": True})
