@@ -14,7 +14,7 @@ optimize:
   kind: transient
   objective: max_speed
   horizon: 3.0                             # s
-  final_window: 1.0                        # s
+  final_window: 1.0                        # s: 20 whole intervals of 50 ms
   variables:
     frequency: {min: 0.5, max: 2.5}        # Hz
     amplitudes: {min: 0.0, max: 0.5}       # R_j [rad]
@@ -22,5 +22,7 @@ optimize:
     fin_phase: {min: -3.1416, max: 3.1416}
   limits:
     joint_angle: 1.0                       # rad; torque and speed: the robot's servos
-  transcription: {intervals: 60, substeps: 2, cpg: integrated}
+  # RK4 at 12.5 ms: 25 ms (60 x 2) failed the verification (node deviation 5e-3, limits
+  # exceeded by 1.9 % between nodes)
+  transcription: {intervals: 60, substeps: 4, cpg: integrated}
   verification: {settle_cycles: 0}

@@ -164,8 +164,10 @@ def test_contradictory_or_bad_optimize_input_exits_2(tmp_path, capsys, change, w
 def test_closed_form_and_integrated_cpg_transcriptions_agree():
     """Two transcriptions of the same periodic problem: the CPG's closed-form limit cycle
     against its ODE integrated at the nodes. Same RK4 grid, so the optima agree to the
-    solver tolerance plus the CPG's residual convergence (exactly on its limit cycle: 0)."""
+    solver tolerance plus RK4's error on the oscillators' phases (~1e-6 at h = T/40)."""
+    # the wave's shape fixed: with free lags the NLP has several local optima within 0.1 %
     opt = {"transcription": {"intervals": 20, "substeps": 2},
+           "variables": {"phase_lags": {"fixed": True}, "fin_phase": {"fixed": True}},
            "verification": {"settle_cycles": 0}}
     a = run(make_problem("max_speed.yaml", optimize={**opt, "transcription": {
         **opt["transcription"], "cpg": "closed_form"}}))
@@ -175,3 +177,29 @@ def test_closed_form_and_integrated_cpg_transcriptions_agree():
     assert a.solution.metrics["speed"] == pytest.approx(b.solution.metrics["speed"], rel=1e-4)
     assert math.isclose(a.solution.theta["frequency"][0], b.solution.theta["frequency"][0],
                         rel_tol=1e-3)
+
+
+def test_transient_objective_window_matches_the_simulated_window():
+    """The transient NLP's speed over its final window, evaluated at its initial guess (a
+    CVODES simulation from rest sampled at the nodes), equals the simulation's own average
+    over the same window: the window must span exactly the intervals it divides by."""
+    from gaitopt.model.dynamics import build_model
+    from gaitopt.model.parameters import Topology
+    from gaitopt.optimize.driver import initial_guess, limits_for
+    from gaitopt.optimize.nlp import GaitNLP
+    from gaitopt.simulate import initial_state, parameter_vector
+
+    problem = make_problem("max_speed_from_rest.yaml", optimize={
+        "horizon": 2.0, "final_window": 0.7, "transcription": {"intervals": 16, "substeps": 2}})
+    model = build_model(Topology.of(problem.robot))
+    p = parameter_vector(problem, model)
+    x_rest = initial_state(problem, model, p)
+    nlp = GaitNLP(model, problem.spec.optimize, p, limits_for(problem), x_start=x_rest)
+    w0 = initial_guess(nlp, x_rest, 20)
+    _, X = nlp.unpack(w0)
+    first = nlp.window_first
+    h = 2.0 / 16
+    assert first == 16 - round(0.7 / h)                 # 6 whole intervals: 0.75 s
+    expected = (X[0, -1] - X[0, first]) / ((16 - first) * h)
+    assert expected > 0.05
+    assert nlp.metrics(w0)["speed"] == pytest.approx(expected, rel=1e-12)

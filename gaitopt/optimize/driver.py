@@ -29,6 +29,7 @@ class OptimizationResult:
     limits: Limits
     total_mass: float
     wall_time: float
+    window_first: int                 # first node of the objective's window
 
     @property
     def solved(self) -> bool:
@@ -51,10 +52,9 @@ class OptimizationResult:
         return {"paper_gait": base, "optimised": opt}
 
     def solution_window_first(self) -> int:
-        spec = self.problem.spec.optimize
-        window = spec.final_window or spec.horizon
+        """First sample of the objective's window on the verification grid."""
         n = self.verification.orbit.time.size - 1
-        return n - int(round(window / spec.horizon * n))
+        return self.window_first * (n // self.problem.spec.optimize.transcription.intervals)
 
     def summary(self) -> dict:
         sol, ver = self.solution, self.verification
@@ -192,4 +192,5 @@ def run(problem: Problem, callback: Callable[[int, float, float], None] | None =
         mass += problem.robot.fins.count * problem.robot.fins.mass
     return OptimizationResult(problem=problem, solution=sol, verification=ver,
                               baseline=baseline, guess_metrics=guess_metrics, limits=limits,
-                              total_mass=mass, wall_time=time.perf_counter() - t_start)
+                              total_mass=mass, wall_time=time.perf_counter() - t_start,
+                              window_first=nlp.window_first)

@@ -163,8 +163,10 @@ class GaitNLP:
             add(X[:6, 0] - x_start[:6], 0, 0, "start_body")
             add(X[6:, 0] - cpg_start(model, theta, on_limit_cycle=False), 0, 0,
                 "cpg_from_rest")
-            window = spec.final_window or spec.horizon
-            first = K - int(round(window / spec.horizon * K))
+            # the window spans whole intervals: the nearest to final_window
+            first = K - max(1, int(round((spec.final_window or spec.horizon) / spec.horizon
+                                         * K)))
+            window = (K - first) * spec.horizon / K
         self.window_first = first
         add(E - ca.sum2(e_abs[first:]), 0, 0, "energy_integral")
         add(S - ca.sum2(m_sq[first:]), 0, 0, "moment_integral")
