@@ -286,6 +286,64 @@ def ipopt_progress(name: str, enabled: bool = True):
         yield callback, stage
 
 
+def cmd_calibrate(args: argparse.Namespace) -> int:
+    """Fit a calibration problem's parameters to its targets (IPOPT through the dynamics),
+    verify by simulation from rest. Exit 0: fitted, verified, every target met; 1: the solver
+    failed, the simulation disagrees, or a target is not met (everything is written all the
+    same); 2: bad input."""
+    import os
+
+    from .calibrate import (check_robot_output, load_calibration, report_markdown,
+                            robot_file_text, run_calibration)
+    from .problem import load_robot
+    from .report.calibration import write_calibration_figure
+    from .simulate import dumps
+
+    cal = load_calibration(args.problem)
+    if args.write_robot:
+        check_robot_output(cal)
+    out = Path(args.out) if args.out else Path("results") / cal.name
+    with ipopt_progress(cal.name, not args.quiet) as (_, stage):
+        result = run_calibration(cal, stage=stage)
+    data = result.to_json()
+    with staged_output(out) as tmp:
+        (tmp / "calibration.json").write_text(dumps(data) + "\n")
+        (tmp / "calibration.md").write_text(report_markdown(result))
+        write_calibration_figure(result, tmp)
+    fit = result.fit
+    fitted = ", ".join(f"{p['path']} = {p['fitted']:.4g}" for p in data["parameters"])
+    print(f"{cal.name}: {result.status}; {fitted}; residuals "
+          + ", ".join(f"{t['name']} {t['residual_simulation']:+.2%}" for t in data["targets"])
+          + f" -> {out}")
+    if not fit.success:
+        _error(f"{args.problem}: the solver failed ({fit.status}); diagnostics in {out}")
+        return EXIT_FAILED
+    if args.write_robot:
+        target = Path(args.write_robot)
+        text = robot_file_text(result, f"gaitopt calibrate {args.problem}")
+        scratch = target.with_name(f".{target.name}.{os.getpid()}.partial")
+        target.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            scratch.write_text(text)
+            load_robot(scratch)                 # the written file must load as a robot
+            os.replace(scratch, target)
+        finally:
+            scratch.unlink(missing_ok=True)
+        print(f"{cal.name}: calibrated robot -> {target}")
+    if not result.verified:
+        _error(f"{args.problem}: the fitted orbits disagree with the simulation from rest "
+               "beyond calibrate.verification.agreement")
+        return EXIT_FAILED
+    if not all(result.met.values()):
+        missed = [t for t in data["targets"] if not t["met"]]
+        _error(f"{args.problem}: the fit does not meet "
+               + "; ".join(f"{t['name']} ({t['achieved_simulation']:.4g} vs target "
+                           f"{t['target']:.4g}, {t['residual_simulation']:+.1%})"
+                           for t in missed))
+        return EXIT_FAILED
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="gaitopt", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"gaitopt {__version__}")
@@ -322,6 +380,16 @@ def build_parser() -> argparse.ArgumentParser:
                           "case)")
     swp.add_argument("--quiet", action="store_true", help="no progress bar")
     swp.set_defaults(func=cmd_sweep)
+
+    cal = sub.add_parser("calibrate", help="fit uncertain parameters to target figures "
+                                           "(IPOPT through the dynamics), verify by simulation")
+    cal.add_argument("problem", help="problem YAML file with a calibrate: section")
+    cal.add_argument("--out", help="output folder (default: results/<problem name>)")
+    cal.add_argument("--write-robot", metavar="PATH",
+                     help="also write the robot file with the fitted values, marked as "
+                          "fitted (every fitted parameter must be a robot parameter)")
+    cal.add_argument("--quiet", action="store_true", help="no progress display")
+    cal.set_defaults(func=cmd_calibrate)
     return parser
 
 

@@ -493,4 +493,7 @@ def load_problem(path: str | Path) -> Problem:
     if "sweep" in raw:
         raise ProblemError(f"{path}: sweep: a sweep problem (a grid of cases): run "
                            f"`gaitopt sweep {path}`")
+    if "calibrate" in raw:
+        raise ProblemError(f"{path}: calibrate: a calibration problem (parameters fitted to "
+                           f"targets): run `gaitopt calibrate {path}`")
     return problem_from_dict(raw, str(path), path.parent)

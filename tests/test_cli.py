@@ -13,7 +13,7 @@ from gaitopt.cli import main
 from .conftest import PROBLEMS
 
 SIMULATION_PROBLEMS = sorted(p for p in PROBLEMS.glob("*.yaml")
-                             if not {"sweep", "optimize"} & set(yaml.safe_load(p.read_text())))
+                             if not {"sweep", "optimize", "calibrate"} & set(yaml.safe_load(p.read_text())))
 
 
 @pytest.mark.parametrize("path", SIMULATION_PROBLEMS, ids=lambda p: p.stem)
