@@ -203,3 +203,37 @@ def test_transient_objective_window_matches_the_simulated_window():
     expected = (X[0, -1] - X[0, first]) / ((16 - first) * h)
     assert expected > 0.05
     assert nlp.metrics(w0)["speed"] == pytest.approx(expected, rel=1e-12)
+
+
+@pytest.mark.parametrize("base", ["min_energy.yaml", "min_peak_moment.yaml"])
+def test_compiled_derivatives_equal_casadis_automatic_ones(base):
+    """The assembled Jacobian and Lagrangian Hessian (compiled per-interval derivatives)
+    against CasADi's AD of the whole NLP, at the initial guess with random multipliers: equal
+    to rounding (both are exact; measured ~1e-15 against entries of ~1e2)."""
+    import casadi as ca
+
+    from gaitopt.model.dynamics import build_model
+    from gaitopt.model.parameters import Topology
+    from gaitopt.optimize.derivatives import nlp_derivatives
+    from gaitopt.optimize.driver import initial_guess, limits_for
+    from gaitopt.optimize.nlp import GaitNLP
+    from gaitopt.simulate import initial_state, parameter_vector
+
+    problem = make_problem(base, optimize={"transcription": {"intervals": 10, "substeps": 1}})
+    model = build_model(Topology.of(problem.robot))
+    p = parameter_vector(problem, model)
+    x_rest = initial_state(problem, model, p)
+    nlp = GaitNLP(model, problem.spec.optimize, p, limits_for(problem), x_start=x_rest)
+    w0 = initial_guess(nlp, x_rest, 20)
+    f = nlp.objective(w0)
+    custom = nlp_derivatives(nlp, f)
+    lam = np.random.default_rng(0).normal(size=nlp.g.numel())
+    lagrangian = f + ca.dot(ca.DM(lam), nlp.g)
+    H_auto = ca.Function("h", [nlp.w], [ca.triu(ca.hessian(lagrangian, nlp.w)[0])])(w0)
+    J_auto = ca.Function("j", [nlp.w], [ca.jacobian(nlp.g, nlp.w)])(w0)
+    H = custom["hess_lag"](w0, [], 1.0, lam)
+    J = custom["jac_g"](w0, [])[1]
+    dense = lambda M: np.asarray(ca.densify(M))
+    assert np.max(np.abs(dense(H_auto))) > 1.0
+    assert np.max(np.abs(dense(H) - dense(H_auto))) < 1e-10 * np.max(np.abs(dense(H_auto)))
+    assert np.max(np.abs(dense(J) - dense(J_auto))) < 1e-10 * np.max(np.abs(dense(J_auto)))

@@ -108,8 +108,11 @@ class OptimizeSpec(_Frozen):
     transcription: Transcription = Transcription()
     solver: Solver = Solver()
     verification: Verification = Verification()
-    power_smoothing: float = Field(1e-3, gt=0, description="W, in |tau dphi| ~ "
-                                   "sqrt((tau dphi)^2 + eps^2)")
+    power_smoothing: float = Field(
+        1e-2, gt=0, description="eps [W] in |tau dphi| ~ sqrt((tau dphi)^2 + eps^2). 1e-2 W "
+        "against joint powers of ~0.1-10 W: min_energy converged in 25 iterations with it, and "
+        "hit 500 iterations with 1e-3 (curvature ~1/eps at the power's zero crossings). The "
+        "reports' energies are unsmoothed, from the verification simulation")
 
     @model_validator(mode="after")
     def _consistent(self) -> "OptimizeSpec":
