@@ -1,6 +1,7 @@
 # Fastest start: from rest (the paper's Fig. 5 start), maximise the average forward speed over
-# the last second of a 3 s horizon, within the servo limits. The CPG's oscillators are
-# integrated with the body at the shooting nodes (a start from rest is not on the limit cycle).
+# the last second of a 3 s horizon, within the servo limits. The joints follow the CPG's exact
+# rise from rest (phases at their biases, r = R (1 - (1 + a t/2) exp(-a t/2))); `cpg:
+# integrated` integrates the oscillators at the nodes instead (same optimum, ~100x slower).
 name: max_speed_from_rest
 description: Transient gait from rest; maximise the average forward speed over t = 2..3 s.
 robot: robots/ding2011_estimated.yaml
@@ -24,5 +25,5 @@ optimize:
     joint_angle: 1.0                       # rad; torque and speed: the robot's servos
   # RK4 at 12.5 ms: 25 ms (60 x 2) failed the verification (node deviation 5e-3, limits
   # exceeded by 1.9 % between nodes)
-  transcription: {intervals: 60, substeps: 4, cpg: integrated}
+  transcription: {intervals: 60, substeps: 4}
   verification: {settle_cycles: 0}

@@ -237,3 +237,20 @@ def test_compiled_derivatives_equal_casadis_automatic_ones(base):
     assert np.max(np.abs(dense(H_auto))) > 1.0
     assert np.max(np.abs(dense(H) - dense(H_auto))) < 1e-10 * np.max(np.abs(dense(H_auto)))
     assert np.max(np.abs(dense(J) - dense(J_auto))) < 1e-10 * np.max(np.abs(dense(J_auto)))
+
+
+@pytest.mark.slow
+def test_transient_closed_form_rise_and_integrated_oscillators_agree():
+    """From rest, the CPG's closed-form rise against its ODE integrated at the nodes, on the
+    same RK4 grid: the optima agree to RK4's error on the oscillators (~1e-5 here)."""
+    opt = {"horizon": 1.5, "final_window": 0.5,
+           "transcription": {"intervals": 24, "substeps": 2},
+           "variables": {"phase_lags": {"fixed": True}, "fin_phase": {"fixed": True}},
+           "solver": {"max_iter": 200}}
+    a = run(make_problem("max_speed_from_rest.yaml", optimize={
+        **opt, "transcription": {**opt["transcription"], "cpg": "closed_form"}}))
+    b = run(make_problem("max_speed_from_rest.yaml", optimize={
+        **opt, "transcription": {**opt["transcription"], "cpg": "integrated"}}))
+    assert a.solved and b.solved
+    assert a.verified, a.verification.failures
+    assert a.solution.metrics["speed"] == pytest.approx(b.solution.metrics["speed"], rel=1e-3)

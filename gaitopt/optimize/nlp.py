@@ -13,7 +13,7 @@ import numpy as np
 from ..model.dynamics import SwimmerModel
 from ..model.parameters import Layout
 from .spec import OptimizeSpec, Weighted
-from .transcription import (MOTIONS, PATH_QUANTITIES, build_interval, cpg_start,
+from .transcription import (PATH_QUANTITIES, ClosedFormCPG, IntegratedCPG, build_interval, cpg_start,
                             model_parameters, node_function, theta_layout)
 
 
@@ -84,11 +84,11 @@ class GaitNLP:
         self.model, self.spec, self.p_ref, self.limits = model, spec, p_ref, limits
         self.K = K = spec.transcription.intervals
         self.periodic = spec.kind == "periodic"
-        cpg = cpg or spec.transcription.cpg or ("closed_form" if self.periodic else "integrated")
-        if cpg == "closed_form" and not self.periodic:
-            raise ValueError("a transient problem starts from rest: the closed-form CPG "
-                             "(limit cycle) does not apply; use cpg: integrated")
-        self.motion = MOTIONS[cpg](model, p_ref)
+        cpg = cpg or spec.transcription.cpg or "closed_form"
+        if cpg == "closed_form":
+            self.motion = ClosedFormCPG(model, p_ref, from_rest=not self.periodic)
+        else:
+            self.motion = IntegratedCPG(model, p_ref)
         self.tl: Layout = theta_layout(model)
         nx, nth = self.motion.n_x, self.tl.size
         self.n_x = nx
@@ -161,8 +161,9 @@ class GaitNLP:
             if x_start is None:
                 raise ValueError("a transient problem needs its start state")
             add(X[:6, 0] - x_start[:6], 0, 0, "start_body")
-            add(X[6:, 0] - cpg_start(model, theta, on_limit_cycle=False), 0, 0,
-                "cpg_from_rest")
+            if nx > 6:
+                add(X[6:, 0] - cpg_start(model, theta, on_limit_cycle=False), 0, 0,
+                    "cpg_from_rest")
             # the window spans whole intervals: the nearest to final_window
             first = K - max(1, int(round((spec.final_window or spec.horizon) / spec.horizon
                                          * K)))

@@ -64,8 +64,9 @@ class Transcription(_Frozen):
     substeps: int = Field(4, ge=1, le=100, description="RK4 steps per interval; the path "
                           "constraints are imposed at every substep start")
     cpg: Literal["closed_form", "integrated"] | None = Field(
-        None, description="joint motion in the NLP: the CPG's closed-form limit cycle "
-                          "(periodic default) or its ODE integrated at the nodes (transient)")
+        None, description="joint motion in the NLP: the CPG's exact closed-form solution "
+                          "(limit cycle, or the rise from rest; the default) or its ODE "
+                          "integrated with the body at the nodes")
 
 
 class Solver(_Frozen):

@@ -100,16 +100,34 @@ class IntegratedCPG(JointMotion):
 
 
 class ClosedFormCPG(JointMotion):
+    """The CPG's exact solution: phi_j(t) = 2 r_j(t) cos(2 pi nu t + psi_j).
+
+    With one common frequency and the phases started at their biases every coupling term of
+    the network vanishes identically, so the phases advance as 2 pi nu t exactly, and each
+    amplitude obeys ddr = a (a/4 (R - r) - dr) alone: on the limit cycle r = R; from rest
+    (r = dr = 0) r(t) = R (1 - (1 + a t / 2) exp(-a t / 2)), the critically damped rise.
+    Both are solutions of the CPG's ODE, not approximations; the verification integrates the
+    ODE itself.
+    """
+
     name = "closed_form"
     n_x = 6
 
+    def __init__(self, model, p_ref, from_rest: bool = False):
+        super().__init__(model, p_ref)
+        self.from_rest = from_rest
+        self.rate = float(model.layout.unpack(p_ref)["convergence_rate"][0])
+
+    def _rise(self, t):
+        a = self.rate
+        return 1 - (1 + a * t / 2) * ca.exp(-a * t / 2) if self.from_rest else 1
+
     def joint_motion(self, theta, t):
         T = theta_layout(self.model).split(theta)
-        w = 2 * math.pi * T["frequency"]
         psi = ca.vertcat(*joint_phases(self.model, theta))
-        arg = w * t + psi
-        amp = 2 * T["amplitudes"]
-        return amp * ca.cos(arg), -amp * w * ca.sin(arg), -amp * w * w * ca.cos(arg)
+        phi = 2 * T["amplitudes"] * self._rise(t) * ca.cos(2 * math.pi * T["frequency"] * t + psi)
+        dphi = ca.jacobian(phi, t)
+        return phi, dphi, ca.jacobian(dphi, t)
 
     def rhs_outputs(self, x, theta, t):
         p = model_parameters(self.model, theta, self.p_ref)
@@ -118,10 +136,16 @@ class ClosedFormCPG(JointMotion):
         return self.model.driven_rhs(*args), self.model.driven_outputs(*args)
 
     def full_state(self, x_nodes, theta, time):
-        """Body states plus the CPG's limit-cycle state at each node time."""
+        """Body states plus the CPG's state (phases, r, dr) at each node time."""
         start = np.asarray(cpg_start(self.model, theta, on_limit_cycle=True)).ravel()
         cpg = np.tile(start[:, None], (1, time.size))
         cpg[0::3] += 2 * math.pi * float(theta[0]) * time[None, :]
+        if self.from_rest:
+            a = self.rate
+            decay = np.exp(-a * time / 2)
+            R = cpg[1::3].copy()
+            cpg[1::3] = R * (1 - (1 + a * time / 2) * decay)
+            cpg[2::3] = R * (a * a / 4) * time * decay
         return np.vstack([x_nodes, cpg])
 
 
