@@ -21,6 +21,6 @@ optimize:
     fin_phase: {min: -3.1416, max: 3.1416}
   limits:
     joint_angle: 1.0                       # rad; torque and speed: the robot's servos
-  # 3 RK4 substeps: the peak is constrained at every substep start, so between-node
-  # peaks (found by the verification with 1 substep: +1.3 %) are caught
-  transcription: {intervals: 40, substeps: 3}
+  # the peak is constrained at the nodes: 120 of them per cycle, since with 40 the
+  # verification found the peak between nodes 1.3 % above the constrained one
+  transcription: {intervals: 120, substeps: 1}

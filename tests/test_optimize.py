@@ -1,11 +1,12 @@
 """Gait optimisation: agreement with brute force, verification with teeth, shipped problems.
 
 Tolerances. The NLP integrates with RK4 on the shooting grid and checks the path constraints
-at the substep starts; the verification re-simulates with CVODES (rtol 1e-9). With 40
-intervals of 2 substeps (h ~ 6 ms at 2 Hz) RK4's error in the average speed is ~1e-5
+at the substep starts; the verification re-simulates with CVODES (rtol 1e-9). With 80
+intervals of 1 substep (h ~ 6 ms at 2 Hz) RK4's error in the average speed is ~1e-5
 relative, and a torque peak between two check points can exceed the sampled one by ~(pi h nu)^2
 / 2 ~ 0.1 %. Agreement with a brute-force scan is asked to 1 %, which also covers the scan's
-own interpolation.
+own interpolation. All problems here use one RK4 step per interval, so they share one
+compiled interval (a cold CI run compiles it once, ~1 min of gcc).
 """
 
 from __future__ import annotations
@@ -53,7 +54,7 @@ def test_nlp_optimum_agrees_with_a_brute_force_scan():
     limit = 0.6
     problem = make_problem("max_speed.yaml", optimize={
         "variables": {**FIXED_SHAPE, "frequency": {"min": 0.5, "max": 3.0}},
-        "limits": {"torque": limit}, "transcription": {"intervals": 40, "substeps": 2},
+        "limits": {"torque": limit}, "transcription": {"intervals": 80, "substeps": 1},
         "verification": {"settle_cycles": 0}})
     result = run(problem)
     assert result.verified, result.verification.failures
@@ -166,7 +167,7 @@ def test_closed_form_and_integrated_cpg_transcriptions_agree():
     against its ODE integrated at the nodes. Same RK4 grid, so the optima agree to the
     solver tolerance plus RK4's error on the oscillators' phases (~1e-6 at h = T/40)."""
     # the wave's shape fixed: with free lags the NLP has several local optima within 0.1 %
-    opt = {"transcription": {"intervals": 20, "substeps": 2},
+    opt = {"transcription": {"intervals": 40, "substeps": 1},
            "variables": {"phase_lags": {"fixed": True}, "fin_phase": {"fixed": True}},
            "verification": {"settle_cycles": 0}}
     a = run(make_problem("max_speed.yaml", optimize={**opt, "transcription": {
@@ -244,7 +245,7 @@ def test_transient_closed_form_rise_and_integrated_oscillators_agree():
     """From rest, the CPG's closed-form rise against its ODE integrated at the nodes, on the
     same RK4 grid: the optima agree to RK4's error on the oscillators (~1e-5 here)."""
     opt = {"horizon": 1.5, "final_window": 0.5,
-           "transcription": {"intervals": 24, "substeps": 2},
+           "transcription": {"intervals": 48, "substeps": 1},
            "variables": {"phase_lags": {"fixed": True}, "fin_phase": {"fixed": True}},
            "solver": {"max_iter": 200}}
     a = run(make_problem("max_speed_from_rest.yaml", optimize={
