@@ -15,7 +15,7 @@ optimize:
   kind: transient
   objective: max_speed
   horizon: 3.0                             # s
-  final_window: 1.0                        # s: 20 whole intervals of 50 ms
+  final_window: 1.0                        # s: 80 whole intervals of 12.5 ms
   variables:
     frequency: {min: 0.5, max: 2.5}        # Hz
     amplitudes: {min: 0.0, max: 0.5}       # R_j [rad]
@@ -25,5 +25,7 @@ optimize:
     joint_angle: 1.0                       # rad; torque and speed: the robot's servos
   # RK4 at 12.5 ms: 25 ms (60 x 2) failed the verification (node deviation 5e-3, limits
   # exceeded by 1.9 % between nodes)
-  transcription: {intervals: 60, substeps: 4}
+  # one RK4 step per interval (12.5 ms): many small intervals rather than substeps keep the
+  # compiled per-interval derivatives small (a 4-substep interval took minutes of gcc)
+  transcription: {intervals: 240, substeps: 1}
   verification: {settle_cycles: 0}
