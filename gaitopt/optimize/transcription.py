@@ -149,9 +149,6 @@ class ClosedFormCPG(JointMotion):
         return np.vstack([x_nodes, cpg])
 
 
-MOTIONS = {"closed_form": ClosedFormCPG, "integrated": IntegratedCPG}
-
-
 def build_interval(motion: JointMotion, substeps: int, power_eps: float) -> ca.Function:
     """``(x, theta, t0, dt) -> (x_next, energy_abs, moment_sq, path)`` for one interval.
 

@@ -78,7 +78,6 @@ def verify(nlp: GaitNLP, sol: NLPSolution, x_rest: np.ndarray,
     span = np.ptp(res.states[compare], axis=1)
     scale = np.maximum(span, 1e-6 + 1e-3 * np.max(span[:6]))
     dev = np.abs(sim_nodes[compare] - nodes_full[compare]) / scale[:, None]
-    dev[0:1] = np.abs(sim_nodes[0:1] - nodes_full[0:1]) / max(scale[0], 1e-3)
     node_dev = float(np.max(dev))
 
     first = nlp.window_first * g
