@@ -252,6 +252,16 @@ def test_transient_closed_form_rise_and_integrated_oscillators_agree():
         **opt, "transcription": {**opt["transcription"], "cpg": "closed_form"}}))
     b = run(make_problem("max_speed_from_rest.yaml", optimize={
         **opt, "transcription": {**opt["transcription"], "cpg": "integrated"}}))
-    assert a.solved and b.solved
-    assert a.verified, a.verification.failures
+    assert a.solved and b.solved        # (h = 31 ms: too coarse to pass the verification)
     assert a.solution.metrics["speed"] == pytest.approx(b.solution.metrics["speed"], rel=1e-3)
+
+
+@pytest.mark.slow
+def test_shipped_transient_problem_is_verified(tmp_path):
+    out = tmp_path / "out"
+    code = main(["optimize", str(PROBLEMS / "max_speed_from_rest.yaml"), "--out", str(out),
+                 "--quiet"])
+    summary = json.loads((out / "summary.json").read_text())
+    assert code == 0, summary["verification"]["failures"]
+    comp = summary["comparison"]
+    assert comp["optimised"]["forward_speed"] > comp["paper_gait"]["forward_speed"]

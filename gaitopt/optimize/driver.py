@@ -41,14 +41,19 @@ class OptimizationResult:
 
     def comparison(self) -> dict[str, dict[str, float]]:
         """The paper's gait against the optimum: steady-state figures of merit."""
-        cycles = 3
-        base = _figures(self.baseline, cycles, self.total_mass, self.problem.robot.gravity)
+        g, mass = self.problem.robot.gravity, self.total_mass
         orbit = self.verification.orbit
-        if self.problem.spec.optimize.kind == "periodic":
-            opt = _figures(orbit, 1, self.total_mass, self.problem.robot.gravity)
-        else:
-            opt = _figures(orbit, None, self.total_mass, self.problem.robot.gravity,
-                           first=self.solution_window_first())
+        if self.problem.spec.optimize.kind == "periodic":   # steady cycles against the orbit
+            base = _figures(self.baseline, 3, mass, g)
+            opt = _figures(orbit, 1, mass, g)
+        else:                                             # both from rest, the same window
+            first = self.solution_window_first()
+            start, end = orbit.time[first], orbit.time[-1]
+            t = self.baseline.time
+            base = _figures(self.baseline, None, mass, g,
+                            first=int(np.argmin(np.abs(t - start))),
+                            last=int(np.argmin(np.abs(t - end))))
+            opt = _figures(orbit, None, mass, g, first=first)
         return {"paper_gait": base, "optimised": opt}
 
     def solution_window_first(self) -> int:
@@ -88,13 +93,14 @@ def _objective_name(problem: Problem) -> str:
 
 
 def _figures(res: SimulationResult, cycles: int | None, mass: float, g: float,
-             first: int | None = None) -> dict[str, float]:
+             first: int | None = None, last: int | None = None) -> dict[str, float]:
+    """Figures of merit over the last ``cycles`` cycles, or over samples first..last."""
     if cycles is not None:
         n = res.time.size - 1
         span = min(cycles * res.samples_per_cycle, n) if res.samples_per_cycle else n
         w = slice(n - span, n + 1)
     else:
-        w = slice(first, None)
+        w = slice(first, None if last is None else last + 1)
     t = res.time[w]
     dt = t[-1] - t[0]
     X, Z = res["X"][w], res["Z"][w]

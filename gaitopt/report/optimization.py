@@ -135,9 +135,13 @@ def report_markdown(summary: dict, problem_name: str) -> str:
              f"{summary['solver']['iterations']} iterations, "
              f"{summary['solver']['solve_time_s']:.2f} s solve, "
              f"{summary['solver']['build_time_s']:.2f} s build).", "",
-             f"Objective: `{summary['objective']['name']}`. The paper gait is the problem's own "
-             "gait, simulated from rest until steady (last 3 cycles); the optimum is its "
-             "periodic orbit simulated by CVODES (the verification run).", "",
+             f"Objective: `{summary['objective']['name']}`. " + (
+                 "The paper gait is the problem's own gait, simulated from rest until steady "
+                 "(last 3 cycles); the optimum is its periodic orbit simulated by CVODES (the "
+                 "verification run)." if summary["problem"]["optimize"].get("kind", "periodic")
+                 == "periodic" else
+                 "Both gaits start from rest; their figures are over the objective's final "
+                 "window, the optimum's from its CVODES re-simulation."), "",
              "| quantity | paper gait | optimised | unit |", "|---|---|---|---|"]
     lines += [f"| {label} | {_fmt(base[key])} | {_fmt(opt[key])} | {unit} |"
               for label, key, unit in rows]
