@@ -344,6 +344,43 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_report(args: argparse.Namespace) -> int:
+    """Regenerate the reproduction report (Figs. 5-8, the calibration) into one folder.
+    Exit 0 when written (whatever the verdicts: they are the report's content), 1 if a
+    computation failed (nothing written), 2 bad input."""
+    from .report.paper import ReportConfig, build_report
+    from .sweep import available_cpus
+
+    if args.name != "paper":
+        _error(f"report: unknown report '{args.name}' (known: paper)")
+        return EXIT_BAD_INPUT
+    config = ReportConfig.paper(args.problems)
+    for path in (config.fig5, config.fig6, config.fig7, config.fig8, config.calibration):
+        if not path.is_file():
+            raise ProblemError(f"{path}: file not found (--problems names the folder of the "
+                               "shipped problem files)")
+    out = Path(args.out) if args.out else Path("results") / "paper"
+    jobs = args.jobs or available_cpus()
+    from .simulate import SimulationError
+
+    with ipopt_progress("report paper", not args.quiet) as (_, stage):
+        try:
+            with staged_output(out) as tmp:
+                sections = build_report(config, tmp, jobs=jobs, stage=stage)
+        except (SimulationError, RuntimeError) as exc:
+            _error(f"report paper: {' '.join(str(exc).split())}")
+            return EXIT_FAILED
+    checks = [c for s in sections.values() for c in s.checks]
+    n_pass = sum(c.passed is True for c in checks)
+    n_fail = sum(c.passed is False for c in checks)
+    print(f"report paper: {n_pass} PASS, {n_fail} FAIL -> {out / 'REPORT.md'}")
+    for c in checks:
+        if c.passed is False:
+            print(f"  FAIL {c.figure}: {c.criterion.replace(chr(92), '')}: "
+                  f"{c.value.replace(chr(92), '')}")
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="gaitopt", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"gaitopt {__version__}")
@@ -390,6 +427,17 @@ def build_parser() -> argparse.ArgumentParser:
                           "fitted (every fitted parameter must be a robot parameter)")
     cal.add_argument("--quiet", action="store_true", help="no progress display")
     cal.set_defaults(func=cmd_calibrate)
+
+    rep = sub.add_parser("report", help="regenerate the reproduction report of the paper "
+                                        "(Figs. 5-8 and the calibration)")
+    rep.add_argument("name", help="the report: paper")
+    rep.add_argument("--out", help="output folder (default: results/paper)")
+    rep.add_argument("--problems", default="problems",
+                     help="folder of the shipped problem files (default: problems)")
+    rep.add_argument("--jobs", type=_positive_int, default=None,
+                     help="worker processes for the sweeps (default: the CPUs available)")
+    rep.add_argument("--quiet", action="store_true", help="no progress display")
+    rep.set_defaults(func=cmd_report)
     return parser
 
 

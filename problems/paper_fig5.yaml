@@ -2,12 +2,15 @@
 # Paper: average forward speed 34.7 cm/s, peak moment about (X, Z) ~ 1 N*m.
 name: paper_fig5
 description: Dolphin-like forward swimming at d = 5 (1.65 Hz), alpha = 0, from rest.
-robot: robots/ding2011_estimated.yaml
+# The robot: the estimated set with the three values fitted by
+# `gaitopt calibrate problems/calibrate_paper.yaml` (head cross-section, fluke area, fin area;
+# see results/paper/REPORT.md). The estimated set is robots/ding2011_estimated.yaml.
+robot: robots/ding2011_calibrated.yaml
 mode: dolphin
 cpg:
   # Per-joint factors on R(d) (J1..J4, fins): ESTIMATES, the paper gives no amplitudes.
   # Chosen so the fluke joint swings ~ +-0.47 rad at d = 5 and joint speeds stay within the
-  # servos' ~7.5 rad/s. Not fitted: the reproduction issue calibrates them.
+  # servos' ~7.5 rad/s. Not fitted (the calibration fits robot values instead).
   amplitude_scales: [0.25, 0.3, 0.35, 0.45, 0.3]
 gait:
   drive: {left: 5, right: 5}

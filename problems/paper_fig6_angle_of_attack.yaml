@@ -7,11 +7,14 @@
 #
 # Sign convention: see problems/paper_fig7_speed_vs_alpha.yaml (alpha > 0 and d_l < d_r
 # both turn the robot towards +Z, up). With neutral buoyancy the pitch rate is steady, so the
-# path is a circle of radius speed / pitch rate; 60 s closes it for pitch rates above
-# 2 pi / 60 s = 0.105 rad/s.
+# path is a circle of radius speed / pitch rate; 120 s closes it for pitch rates above
+# ~2 pi / 115 s = 0.055 rad/s (the first ~5 s build up the speed).
 name: paper_fig6_angle_of_attack
 description: Paths for alpha = 0, 0.2, 0.4, 0.8 rad (d = 5) and for d_l = 4 < d_r = 5.
-robot: robots/ding2011_estimated.yaml
+# The robot: the estimated set with the three values fitted by
+# `gaitopt calibrate problems/calibrate_paper.yaml` (head cross-section, fluke area, fin area;
+# see results/paper/REPORT.md). The estimated set is robots/ding2011_estimated.yaml.
+robot: robots/ding2011_calibrated.yaml
 mode: dolphin
 cpg:
   # as problems/paper_fig5.yaml (estimates, see there)
@@ -21,7 +24,7 @@ gait:
   angle_of_attack: 0.0
   phase_lags: [1.1, 1.1, 1.1]
 simulation:
-  duration: 60.0
+  duration: 120.0
   integrator: cvodes
   average_cycles: 3
 sweep:

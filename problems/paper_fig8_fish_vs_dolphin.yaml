@@ -11,7 +11,10 @@
 # to within ~0.2 %.
 name: paper_fig8_fish_vs_dolphin
 description: Speed against d = d_l = d_r from 0.5 to 5, dolphin and fish mode, alpha = 0.
-robot: robots/ding2011_estimated.yaml
+# The robot: the estimated set with the three values fitted by
+# `gaitopt calibrate problems/calibrate_paper.yaml` (head cross-section, fluke area, fin area;
+# see results/paper/REPORT.md). The estimated set is robots/ding2011_estimated.yaml.
+robot: robots/ding2011_calibrated.yaml
 mode: dolphin
 cpg:
   # as problems/paper_fig5.yaml (estimates, see there)

@@ -19,7 +19,7 @@ import pytest
 import yaml
 
 from gaitopt.cli import main
-from gaitopt.problem import load_problem
+from gaitopt.problem import load_problem, load_robot
 
 ROOT = Path(__file__).resolve().parents[1]
 PROBLEM = ROOT / "problems" / "paper_fig5.yaml"
@@ -280,7 +280,9 @@ def test_valid_problem_loads_and_unwraps_quantities(tmp_path: Path) -> None:
     assert problem.gait.drive.left == problem.gait.drive.right == 5.0
     assert problem.cpg.amplitude_scales == [0.25, 0.3, 0.35, 0.45, 0.3]
     assert problem.simulation.integrator == "cvodes"
-    assert load_problem(PROBLEM).robot == robot  # the shipped files themselves
+    shipped = load_problem(PROBLEM)          # the shipped files themselves (its robot: the
+    assert shipped.spec == problem.spec.model_copy(update={"robot": shipped.spec.robot})
+    assert load_robot(ROBOT)[0] == robot     # calibrated one, checked in test_calibrate.py)
 
 
 @pytest.mark.parametrize("case", CASES, ids=[case.id for case in CASES])

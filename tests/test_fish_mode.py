@@ -73,9 +73,11 @@ def test_fish_mode_rests_below_drive_low():
 
 
 def test_mode_changes_the_speed():
-    """Edge-on fins and the head's side area change the speed, here by ~3 % (> 100x the
-    integration error at rtol 1e-8; measured 0.397 vs 0.411 m/s after 20 s)."""
-    speeds = {mode: simulate(make_problem(mode=mode, simulation={"duration": 6.0}))
+    """Edge-on fins and the head's side area change the speed of the estimated robot by ~3 %
+    (> 100x the integration error at rtol 1e-8; measured 0.397 vs 0.411 m/s after 20 s; the
+    calibrated robot's smaller fins leave ~1 %)."""
+    speeds = {mode: simulate(make_problem(mode=mode, simulation={"duration": 6.0},
+                                          robot="robots/ding2011_estimated.yaml"))
               .average_speed(3)["forward"] for mode in ("dolphin", "fish")}
     assert speeds["dolphin"] > 0.05 and speeds["fish"] > 0.05
     assert abs(speeds["dolphin"] / speeds["fish"] - 1) > 0.01

@@ -165,7 +165,9 @@ def test_torques_replayed_open_loop_reproduce_the_prescribed_joint_motion():
     from scipy.integrate import solve_ivp
     from scipy.interpolate import CubicSpline
 
-    problem = make_problem(simulation={"duration": 1.5, "samples_per_cycle": 512, **FINE})
+    # the estimated robot: the measurements above were made with it
+    problem = make_problem(simulation={"duration": 1.5, "samples_per_cycle": 512, **FINE},
+                           robot="robots/ding2011_estimated.yaml")
     model = build_model(Topology.of(problem.robot))
     p = parameter_vector(problem, model)
     ref = simulate(problem)
