@@ -30,7 +30,7 @@ sys.path.insert(0, str(ROOT))
 
 from gaitopt.model.dynamics import build_model  # noqa: E402
 from gaitopt.model.parameters import Topology  # noqa: E402
-from gaitopt.optimize.driver import initial_guess, limits_for  # noqa: E402
+from gaitopt.optimize.driver import build_nlp, initial_guess  # noqa: E402
 from gaitopt.optimize.nlp import GaitNLP  # noqa: E402
 from gaitopt.optimize.transcription import model_parameters  # noqa: E402
 from gaitopt.problem import load_problem, problem_from_dict  # noqa: E402
@@ -47,11 +47,7 @@ def problem_with(K: int, derivatives: str = "compiled"):
 
 
 def solve_gaitopt(K: int, derivatives: str = "compiled"):
-    problem = problem_with(K, derivatives)
-    model = build_model(Topology.of(problem.robot))
-    p = parameter_vector(problem, model)
-    x_rest = initial_state(problem, model, p)
-    nlp = GaitNLP(model, problem.spec.optimize, p, limits_for(problem), x_start=x_rest)
+    nlp, x_rest = build_nlp(problem_with(K, derivatives))
     w0 = initial_guess(nlp, x_rest, 20)
     sol = nlp.solve(w0)
     return sol, nlp, w0

@@ -184,18 +184,10 @@ def test_transient_objective_window_matches_the_simulated_window():
     """The transient NLP's speed over its final window, evaluated at its initial guess (a
     CVODES simulation from rest sampled at the nodes), equals the simulation's own average
     over the same window: the window must span exactly the intervals it divides by."""
-    from gaitopt.model.dynamics import build_model
-    from gaitopt.model.parameters import Topology
-    from gaitopt.optimize.driver import initial_guess, limits_for
-    from gaitopt.optimize.nlp import GaitNLP
-    from gaitopt.simulate import initial_state, parameter_vector
+    from gaitopt.optimize.driver import build_nlp, initial_guess
 
-    problem = make_problem("max_speed_from_rest.yaml", optimize={
-        "horizon": 2.0, "final_window": 0.7, "transcription": {"intervals": 16, "substeps": 2}})
-    model = build_model(Topology.of(problem.robot))
-    p = parameter_vector(problem, model)
-    x_rest = initial_state(problem, model, p)
-    nlp = GaitNLP(model, problem.spec.optimize, p, limits_for(problem), x_start=x_rest)
+    nlp, x_rest = build_nlp(make_problem("max_speed_from_rest.yaml", optimize={
+        "horizon": 2.0, "final_window": 0.7, "transcription": {"intervals": 16, "substeps": 2}}))
     w0 = initial_guess(nlp, x_rest, 20)
     _, X = nlp.unpack(w0)
     first = nlp.window_first
@@ -213,18 +205,11 @@ def test_compiled_derivatives_equal_casadis_automatic_ones(base):
     to rounding (both are exact; measured ~1e-15 against entries of ~1e2)."""
     import casadi as ca
 
-    from gaitopt.model.dynamics import build_model
-    from gaitopt.model.parameters import Topology
     from gaitopt.optimize.derivatives import nlp_derivatives
-    from gaitopt.optimize.driver import initial_guess, limits_for
-    from gaitopt.optimize.nlp import GaitNLP
-    from gaitopt.simulate import initial_state, parameter_vector
+    from gaitopt.optimize.driver import build_nlp, initial_guess
 
-    problem = make_problem(base, optimize={"transcription": {"intervals": 10, "substeps": 1}})
-    model = build_model(Topology.of(problem.robot))
-    p = parameter_vector(problem, model)
-    x_rest = initial_state(problem, model, p)
-    nlp = GaitNLP(model, problem.spec.optimize, p, limits_for(problem), x_start=x_rest)
+    nlp, x_rest = build_nlp(make_problem(base, optimize={
+        "transcription": {"intervals": 10, "substeps": 1}}))
     w0 = initial_guess(nlp, x_rest, 20)
     f = nlp.objective(w0)
     custom = nlp_derivatives(nlp, f)

@@ -157,7 +157,7 @@ class SwimmerModel:
         phi = cpg_mod.joint_angles(xc, nj)
         dphi = ca.jtimes(phi, xc, fc)
         ddphi_x = ca.jtimes(dphi, xc, fc)
-        sx, dsx = ca.vertcat(q, phi), ca.vertcat(dq, dphi)
+        sx = ca.vertcat(q, phi)
 
         # ---- the body driven by any prescribed joint motion (phi, dphi, ddphi)
         qj, dqj = ca.SX.sym("q", 3), ca.SX.sym("dq", 3)

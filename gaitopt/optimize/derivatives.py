@@ -16,7 +16,6 @@ from __future__ import annotations
 from concurrent.futures import ThreadPoolExecutor
 
 import casadi as ca
-import numpy as np
 
 from ..codegen import compiled_lazy
 

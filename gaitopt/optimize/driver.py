@@ -162,6 +162,18 @@ def initial_guess(nlp: GaitNLP, x_rest: np.ndarray, settle_cycles: int) -> np.nd
     return nlp.pack(theta, X[: nlp.n_x])
 
 
+def build_nlp(problem: Problem) -> tuple[GaitNLP, np.ndarray]:
+    """The NLP of a problem with an ``optimize:`` section, and the robot's rest state."""
+    spec = problem.spec.optimize
+    if spec is None:
+        raise ProblemError(f"{problem.path}: optimize: missing (the section that defines the "
+                           "optimisation problem)")
+    model: SwimmerModel = build_model(Topology.of(problem.robot))
+    p_ref = parameter_vector(problem, model)
+    x_rest = initial_state(problem, model, p_ref)
+    return GaitNLP(model, spec, p_ref, limits_for(problem), x_start=x_rest), x_rest
+
+
 def run(problem: Problem, callback: Callable[[int, float, float], None] | None = None,
         stage: Callable[[str], None] | None = None) -> OptimizationResult:
     """Optimise the problem's gait, verify the optimum, compare it with the problem's gait."""
@@ -171,22 +183,20 @@ def run(problem: Problem, callback: Callable[[int, float, float], None] | None =
     if spec is None:
         raise ProblemError(f"{problem.path}: optimize: missing (the section that defines the "
                            "optimisation problem)")
+    names = tuple(problem.robot.joint_names())
     model: SwimmerModel = build_model(Topology.of(problem.robot))
     p_ref = parameter_vector(problem, model)
-    x_rest = initial_state(problem, model, p_ref)
-    limits = limits_for(problem)
-    names = tuple(problem.robot.joint_names())
-
-    say("simulating the reference gait")
-    settle = spec.verification.settle_cycles or 20
     nu_ref = float(model.layout.unpack(p_ref)["frequency"][0])
     if nu_ref <= 0:
         raise ProblemError(f"{problem.path}: gait.drive: the reference gait rests (drive below "
                            "cpg.drive_low): no initial guess to start the optimisation from")
+    say("building the NLP")
+    nlp, x_rest = build_nlp(problem)
+    limits = nlp.limits
+    say("simulating the reference gait")
+    settle = spec.verification.settle_cycles or 20
     baseline = simulate_parameters(model, p_ref, x_rest, settle / nu_ref, samples_per_cycle=64,
                                    joint_names=names)
-    say("building the NLP")
-    nlp = GaitNLP(model, spec, p_ref, limits, x_start=x_rest)
     w0 = initial_guess(nlp, x_rest, settle)
     guess_metrics = nlp.metrics(w0)
     say("solving")

@@ -17,8 +17,6 @@ Two ways to drive the joints, behind one interface (:class:`JointMotion`):
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-
 import casadi as ca
 import numpy as np
 
