@@ -546,21 +546,10 @@ def orbit_interval(pmap: ParameterMap, substeps: int) -> ca.Function:
                        ["x", "u", "c"], ["x_next", "M"], {"cse": True})
 
 
-def _rotate(states: np.ndarray, angle: float) -> np.ndarray:
-    """Rotate positions and velocities about the origin and shift Theta (a symmetry with
-    neutral, coincident buoyancy and still water)."""
-    out = states.copy()
-    c, s = math.cos(angle), math.sin(angle)
-    for a, b in ((0, 1), (3, 4)):
-        out[a], out[b] = c * states[a] - s * states[b], s * states[a] + c * states[b]
-    out[2] += angle
-    return out
-
-
 def orbit_guess(pmap: ParameterMap, problem: Problem, K: int, cycles: int) -> np.ndarray:
     """Node states of one cycle: the last cycle of a simulation from rest (CPG ODE, CVODES),
     on the CPG's clock, rotated to level and shifted to X(0) = Z(0) = 0. Shape (6, K + 1)."""
-    from .simulate import initial_state, simulate_parameters
+    from .simulate import initial_state, rotate_states, simulate_parameters
 
     model, p = pmap.model, pmap.p_estimate
     nu = float(model.layout.unpack(p)["frequency"][0])
@@ -572,7 +561,7 @@ def orbit_guess(pmap: ParameterMap, problem: Problem, K: int, cycles: int) -> np
     X = res.states[:6, -(K + 1):].copy()
     X[0] -= X[0, 0]
     X[1] -= X[1, 0]
-    X = _rotate(X, -math.atan2(X[1, -1] - X[1, 0], X[0, -1] - X[0, 0]))
+    X = rotate_states(X, -math.atan2(X[1, -1] - X[1, 0], X[0, -1] - X[0, 0]))
     X[0] -= X[0, 0]
     X[1] -= X[1, 0]
     return X

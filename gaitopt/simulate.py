@@ -245,6 +245,20 @@ class Simulator:
         return out
 
 
+def rotate_states(states: np.ndarray, angle: float) -> np.ndarray:
+    """Rotate positions and velocities about the origin and shift Theta, shape (n, m) states.
+
+    A symmetry of the model with neutral, coincident buoyancy and still water: a motion
+    rotated in the plane is again a motion (used to pin the pitch of initial guesses).
+    """
+    out = states.copy()
+    c, s = math.cos(angle), math.sin(angle)
+    for a, b in ((0, 1), (3, 4)):
+        out[a], out[b] = c * states[a] - s * states[b], s * states[a] + c * states[b]
+    out[2] += angle
+    return out
+
+
 def evaluate_outputs(model: SwimmerModel, states: np.ndarray, p: np.ndarray) -> dict:
     n = states.shape[1]
     y = np.asarray(model.outputs.map(n)(states, np.tile(p[:, None], (1, n))))

@@ -14,7 +14,7 @@ from ..model.dynamics import SwimmerModel, build_model
 from ..model.parameters import Topology
 from ..problem import Problem, ProblemError
 from ..simulate import (SimulationResult, Simulator, initial_state, parameter_vector,
-                        simulate_parameters)
+                        rotate_states, simulate_parameters)
 from .nlp import GaitNLP, Limits, NLPSolution
 from .verify import Verification, verify
 
@@ -125,17 +125,6 @@ def limits_for(problem: Problem) -> Limits:
                   joint_angle=spec.joint_angle)
 
 
-def _rotate(states: np.ndarray, angle: float) -> np.ndarray:
-    """Rotate positions and velocities about the origin and shift Theta (a symmetry of the
-    model with neutral, coincident buoyancy and no current)."""
-    out = states.copy()
-    c, s = math.cos(angle), math.sin(angle)
-    for a, b in ((0, 1), (3, 4)):
-        out[a], out[b] = c * states[a] - s * states[b], s * states[a] + c * states[b]
-    out[2] += angle
-    return out
-
-
 def initial_guess(nlp: GaitNLP, x_rest: np.ndarray, settle_cycles: int) -> np.ndarray:
     """Node states from a simulation of the reference gait (the problem's own)."""
     model, K, p = nlp.model, nlp.K, nlp.p_ref
@@ -150,9 +139,9 @@ def initial_guess(nlp: GaitNLP, x_rest: np.ndarray, settle_cycles: int) -> np.nd
         X[0] -= X[0, 0]
         X[1] -= X[1, 0]
         if nlp.spec.level:
-            X = _rotate(X, -math.atan2(X[1, -1] - X[1, 0], X[0, -1] - X[0, 0]))
+            X = rotate_states(X, -math.atan2(X[1, -1] - X[1, 0], X[0, -1] - X[0, 0]))
         else:
-            X = _rotate(X, nlp.spec.mean_pitch - float(np.mean(X[2, :K])))
+            X = rotate_states(X, nlp.spec.mean_pitch - float(np.mean(X[2, :K])))
         m = np.round((X[6::3, :1] - x_rest[6::3, None]) / (2 * math.pi))
         X[6::3] -= 2 * math.pi * m
     else:
