@@ -5,9 +5,9 @@ Two integrators over the same ``rhs(x, p)``:
 - ``cvodes``: CVODES (through CasADi) with error control (rtol, atol);
 - ``rk4``: classical fixed-step Runge-Kutta, the integrator the NLP transcription uses.
 
-Joint work and dissipated drag energy are integrated alongside as two extra states (exact
-quadratures of the same integrator), so the energy balance can be checked to integration
-accuracy rather than to the sampling of the output grid.
+Joint work and dissipated drag energy are integrated alongside as two extra states (under the
+same error control), so the energy balance can be checked to integration accuracy rather than
+to the sampling of the output grid.
 """
 
 from __future__ import annotations
@@ -183,14 +183,16 @@ class Simulator:
         y = model.outputs(x, p)
         sl = model.output_slices()
         quad = ca.vertcat(ca.sum1(y[sl["joint_power"]]), y[sl["drag_power"]])
-        # The right-hand side with the energy quadratures, compiled to C once (cached on disk).
-        aug = ca.Function("gaitopt_ode", [x, p], [model.rhs(x, p), quad])
+        # The right-hand side with the energy integrals as two more states (one call gives
+        # both: as CVODES quadratures they cost a second evaluation of the whole function,
+        # measured 0.058 s against 0.035 s for 20 s), compiled to C once (cached on disk).
+        xa = ca.SX.sym("xa", model.n_states + 2)
+        aug = ca.Function("gaitopt_ode", [xa, p], [ca.vertcat(model.rhs(xa[:-2], p),
+                                                             ca.substitute(quad, x, xa[:-2]))])
         aug = compiled(aug, flags="-O1") if compile else aug
-        xm, pm = ca.MX.sym("x", model.n_states), ca.MX.sym("p", model.layout.size)
-        ode, qd = aug(xm, pm)
-        self._dae = {"x": xm, "p": pm, "ode": ode, "quad": qd}
-        e = ca.MX.sym("e", 2)
-        self._aug_rhs = ca.Function("aug_rhs", [ca.vertcat(xm, e), pm], [ca.vertcat(ode, qd)])
+        xm, pm = ca.MX.sym("x", model.n_states + 2), ca.MX.sym("p", model.layout.size)
+        self._dae = {"x": xm, "p": pm, "ode": aug(xm, pm)}
+        self._aug_rhs = aug
         self._cache: dict[tuple, ca.Function] = {}
 
     def _chunk_function(self, dt: float, m: int) -> ca.Function:
@@ -198,7 +200,6 @@ class Simulator:
         if key not in self._cache:
             if self.method == "cvodes":
                 opts = {"reltol": self.rtol, "abstol": self.atol, "max_num_steps": 200000,
-                        "quad_err_con": True,
                         "linear_multistep_method": "adams",
                         "nonlinear_solver_iteration": "functional"}
                 grid = [dt * (k + 1) for k in range(m)]
@@ -212,7 +213,7 @@ class Simulator:
 
     def run(self, x0: np.ndarray, p: np.ndarray, dt: float, n_samples: int,
             chunk: int = 256, progress: ProgressCallback | None = None) -> np.ndarray:
-        """States (and the two energy quadratures) at t = 0, dt, ..., n_samples * dt.
+        """States (and the two energy integrals) at t = 0, dt, ..., n_samples * dt.
 
         Returns
         -------
@@ -224,15 +225,12 @@ class Simulator:
         while done < n_samples:
             m = min(chunk, n_samples - done)
             F = self._chunk_function(dt, m)
-            xk = out[:-2, done]
+            xk = out[:, done]                  # body, CPG and the two energy integrals
             try:
                 if self.method == "cvodes":
-                    res = F(x0=xk, p=p)
-                    xs = np.asarray(res["xf"])
-                    qs = np.asarray(res["qf"]) + out[-2:, done][:, None]
-                    block = np.vstack([xs, qs])
+                    block = np.asarray(F(x0=xk, p=p)["xf"])
                 else:
-                    block = np.asarray(F(np.concatenate([xk, out[-2:, done]]), p, dt))
+                    block = np.asarray(F(xk, p, dt))
             except RuntimeError as exc:
                 raise SimulationError(f"integration failed after t = {done * dt:.3f} s: "
                                       f"{str(exc).splitlines()[-1]}") from None
