@@ -74,7 +74,8 @@ def _transient_overlay(result) -> Figure:
 
 
 def body_wave_figure(result, phases: int = 8) -> Figure:
-    """Body midline at evenly spaced phases of a cycle, in the frame of J1 and mean pitch."""
+    """Body midline at evenly spaced phases of a cycle, relative to the centre of mass and
+    rotated by the mean pitch (the frame in which the travelling wave is seen)."""
     base, orbit = result.baseline, result.verification.orbit
     fig = Figure(figsize=(10, 4.2), layout="constrained")
     axes = fig.subplots(1, 2, sharey=True)
@@ -87,15 +88,16 @@ def body_wave_figure(result, phases: int = 8) -> Figure:
         c, s = math.cos(-pitch), math.sin(-pitch)
         n_body = len(res.joint_names) - (1 if "fins" in res.joint_names else 0)
         chain = slice(0, 2 + n_body)
+        com = res.outputs["com"][:, sl]
         for k, i in enumerate(idx):
-            x = pts[0, chain, i] - pts[0, 1, i]
-            z = pts[1, chain, i] - pts[1, 1, i]
+            x = pts[0, chain, i] - com[0, i]
+            z = pts[1, chain, i] - com[1, i]
             xr, zr = c * x - s * z, s * x + c * z
             ax.plot(xr, zr, "-o", ms=2.5, color=color, alpha=0.25 + 0.75 * k / phases, lw=1.2)
         ax.set_aspect("equal")
         ax.set_title(f"{title}: {phases} phases of a cycle ({res.frequency:.2f} Hz)",
                      fontsize=10)
-        ax.set_xlabel("along the body from J1 [m]")
+        ax.set_xlabel("along the body, from the centre of mass [m]")
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("across [m]")
     return fig
