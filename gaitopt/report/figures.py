@@ -162,7 +162,7 @@ def joints_figure(result: SimulationResult, title: str = "") -> Figure:
     return fig
 
 
-def _save(fig: Figure, path: Path) -> Path:
+def save_figure(fig: Figure, path: Path) -> Path:
     """Write a figure as PNG and release its memory."""
     try:
         fig.savefig(path, dpi=DPI)
@@ -192,5 +192,5 @@ def simulation_figures(result: SimulationResult, out_dir: str | Path, title: str
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    return [_save(fig5_figure(result, title, cycles), out / "fig5.png"),
-            _save(joints_figure(result, title), out / "joints.png")]
+    return [save_figure(fig5_figure(result, title, cycles), out / "fig5.png"),
+            save_figure(joints_figure(result, title), out / "joints.png")]

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from .figures import axis_label
+from .figures import axis_label, save_figure
 
 _OPT, _BASE = "tab:red", "tab:blue"
 
@@ -107,9 +107,7 @@ def write_figures(result, out_dir: Path) -> list[Path]:
     out_dir = Path(out_dir)
     paths = []
     for name, make in (("overlay.png", overlay_figure), ("body_wave.png", body_wave_figure)):
-        fig = make(result)
-        fig.savefig(out_dir / name, dpi=110)
-        paths.append(out_dir / name)
+        paths.append(save_figure(make(result), out_dir / name))
     return paths
 
 

@@ -16,12 +16,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 from matplotlib.figure import Figure
 
-from .figures import _PRETTY_UNITS
+from .figures import _PRETTY_UNITS, save_figure
 
 if TYPE_CHECKING:
     from ..sweep import SweepResult
 
-DPI = 120
 
 
 def _unit(text: str) -> str:
@@ -127,14 +126,6 @@ def trajectories_figure(result: SweepResult) -> Figure | None:
     return fig
 
 
-def _save(fig: Figure, path: Path) -> Path:
-    try:
-        fig.savefig(path, dpi=DPI)
-    finally:
-        fig.clear()
-    return path
-
-
 def sweep_figures(result: SweepResult, out_dir: str | Path) -> list[Path]:
     """Write the sweep's figures into ``out_dir``.
 
@@ -150,8 +141,8 @@ def sweep_figures(result: SweepResult, out_dir: str | Path) -> list[Path]:
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    paths = [_save(metrics_figure(result), out / "sweep.png")]
+    paths = [save_figure(metrics_figure(result), out / "sweep.png")]
     traj = trajectories_figure(result)
     if traj is not None:
-        paths.append(_save(traj, out / "trajectories.png"))
+        paths.append(save_figure(traj, out / "trajectories.png"))
     return paths
