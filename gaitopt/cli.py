@@ -218,10 +218,7 @@ def cmd_optimize(args: argparse.Namespace) -> int:
     from .optimize.driver import run
     from .problem import load_problem
 
-    problem = load_problem(args.problem)
-    if problem.spec.optimize is None:
-        raise ProblemError(f"{args.problem}: optimize: missing (the section that defines the "
-                           "optimisation problem)")
+    problem = load_problem(args.problem)     # a missing optimize: section fails in run()
     from .report.animation import MOTION_FILE, save_motion
     from .report.optimization import report_markdown, write_figures
     from .simulate import SimulationError, dumps

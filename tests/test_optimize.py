@@ -78,11 +78,17 @@ def test_verification_flags_a_too_coarse_integrator():
     assert any("node_deviation" in f or "objective" in f for f in result.verification.failures)
 
 
+def optimize_shipped(name: str, out) -> tuple[int, dict]:
+    """Run `gaitopt optimize` on a shipped problem: exit code and summary.json."""
+    code = main(["optimize", str(PROBLEMS / name), "--out", str(out), "--quiet"])
+    return code, json.loads((out / "summary.json").read_text())
+
+
 @pytest.fixture(scope="module")
 def max_speed(tmp_path_factory):
     out = tmp_path_factory.mktemp("max_speed")
-    code = main(["optimize", str(PROBLEMS / "max_speed.yaml"), "--out", str(out), "--quiet"])
-    return code, out, json.loads((out / "summary.json").read_text())
+    code, summary = optimize_shipped("max_speed.yaml", out)
+    return code, out, summary
 
 
 def test_max_speed_is_verified_faster_than_the_paper_gait_and_within_limits(max_speed):
@@ -107,10 +113,7 @@ def test_max_speed_is_verified_faster_than_the_paper_gait_and_within_limits(max_
 
 @pytest.mark.slow
 def test_min_peak_moment_meets_the_speed_with_a_lower_peak(tmp_path):
-    out = tmp_path / "out"
-    code = main(["optimize", str(PROBLEMS / "min_peak_moment.yaml"), "--out", str(out),
-                 "--quiet"])
-    summary = json.loads((out / "summary.json").read_text())
+    code, summary = optimize_shipped("min_peak_moment.yaml", tmp_path / "out")
     assert code == 0, summary["verification"]["failures"]
     comp = summary["comparison"]
     target = yaml.safe_load((PROBLEMS / "min_peak_moment.yaml").read_text())["optimize"][
@@ -243,10 +246,7 @@ def test_transient_closed_form_rise_and_integrated_oscillators_agree():
 
 @pytest.mark.slow
 def test_shipped_transient_problem_is_verified(tmp_path):
-    out = tmp_path / "out"
-    code = main(["optimize", str(PROBLEMS / "max_speed_from_rest.yaml"), "--out", str(out),
-                 "--quiet"])
-    summary = json.loads((out / "summary.json").read_text())
+    code, summary = optimize_shipped("max_speed_from_rest.yaml", tmp_path / "out")
     assert code == 0, summary["verification"]["failures"]
     comp = summary["comparison"]
     assert comp["optimised"]["forward_speed"] > comp["paper_gait"]["forward_speed"]

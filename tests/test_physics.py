@@ -116,7 +116,6 @@ def test_unequal_drives_bias_the_joints():
     c = problem.cpg
     scale = np.array(c.amplitude_scales)[:, None]
     steady = result.time >= 2.0
-    mean = np.mean(result.outputs["phi"][:, steady][:, :-1], axis=1, keepdims=True)
     # the mean over whole cycles of a cosine vanishes: what remains is the offset
     n = (np.count_nonzero(steady) - 1) // result.samples_per_cycle * result.samples_per_cycle
     mean = np.mean(result.outputs["phi"][:, steady][:, :n], axis=1, keepdims=True)

@@ -168,20 +168,14 @@ def run(problem: Problem, callback: Callable[[int, float, float], None] | None =
     """Optimise the problem's gait, verify the optimum, compare it with the problem's gait."""
     t_start = time.perf_counter()
     say = stage or (lambda text: None)
-    spec = problem.spec.optimize
-    if spec is None:
-        raise ProblemError(f"{problem.path}: optimize: missing (the section that defines the "
-                           "optimisation problem)")
+    say("building the NLP")
+    nlp, x_rest = build_nlp(problem)
+    spec, model, p_ref, limits = nlp.spec, nlp.model, nlp.p_ref, nlp.limits
     names = tuple(problem.robot.joint_names())
-    model: SwimmerModel = build_model(Topology.of(problem.robot))
-    p_ref = parameter_vector(problem, model)
     nu_ref = float(model.layout.unpack(p_ref)["frequency"][0])
     if nu_ref <= 0:
         raise ProblemError(f"{problem.path}: gait.drive: the reference gait rests (drive below "
                            "cpg.drive_low): no initial guess to start the optimisation from")
-    say("building the NLP")
-    nlp, x_rest = build_nlp(problem)
-    limits = nlp.limits
     say("simulating the reference gait")
     settle = spec.verification.settle_cycles or 20
     baseline = simulate_parameters(model, p_ref, x_rest, settle / nu_ref, samples_per_cycle=64,
