@@ -53,7 +53,8 @@ ALIASES: dict[str, tuple[str, ...]] = {
     "gait.drive.both": ("gait.drive.left", "gait.drive.right"),
 }
 MAX_CASES = 10_000
-TRAJECTORY_PLOT_MAX = 8      # keep the (X, Z) paths for an overlay plot up to this many cases
+TRAJECTORY_PLOT_MAX = 10     # keep the (X, Z) paths for an overlay plot up to this many cases
+                             # (the ten distinct colours of the default cycle)
 
 
 @dataclass(frozen=True)

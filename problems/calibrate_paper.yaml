@@ -23,11 +23,17 @@ simulation:                     # the verification by simulation from rest: as p
   duration: 20.0
   integrator: cvodes
   average_cycles: 3
+# Fitted: the head's cross-section (axial drag) and the fluke's area (thrust), the two
+# estimates the Fig. 5 speed and moment depend on most. The fins' area is NOT fitted: at
+# alpha = 0 it moves the speed and the moment by well under 1 %, so the only target that would
+# set it is the dolphin/fish ratio, which no parameter that tells the modes apart can reach
+# (problems/bound_mode_ratio.yaml; results/paper/REPORT.md): fitted to it, the fins' area
+# went to whatever lower bound it was given (0.5x), halving every alpha effect of Figs. 6-7
+# for a 0.5 % gain in the ratio. It stays the estimate, 0.07 m x 0.10 m.
 calibrate:
   parameters:
     robot_overrides.head.cross_section: {min: 0.0047, max: 0.0282}
     robot_overrides.body.3.normal_area: {min: 0.009, max: 0.054}
-    robot_overrides.fins.area: {min: 0.0035, max: 0.021}
   targets:
     speed: {value: 0.347, weight: 1.0, tolerance: 0.02}
     peak_moment: {value: 1.0, weight: 1.0, tolerance: 0.2}

@@ -292,9 +292,23 @@ def test_shipped_calibration_reproduces_the_shipped_robot():
     result = run_calibration(load_calibration(SHIPPED))
     calibrated, _ = load_robot(CALIBRATED)
     values = {"robot_overrides.head.cross_section": calibrated.head.cross_section,
-              "robot_overrides.body.3.normal_area": calibrated.body[3].normal_area,
-              "robot_overrides.fins.area": calibrated.fins.area}
+              "robot_overrides.body.3.normal_area": calibrated.body[3].normal_area}
+    assert set(values) == set(result.fit.values)
     for path, value in values.items():
         assert result.fit.values[path] == pytest.approx(value, rel=1e-4), path
     assert result.fit.success and result.verified
     assert result.met["speed"] and result.met["peak_moment"]
+
+
+@pytest.mark.parametrize("name", ["bound_mode_ratio.yaml", "bound_mode_ratio_added_mass.yaml"])
+def test_shipped_bound_problems_maximise_the_ratio(name):
+    """The bound problems (run by `gaitopt report paper`) are calibrations that can only
+    maximise the ratio: its one target far above any ratio the model gives, no pull towards
+    the estimates, and only parameters that differ between the modes (fins, head areas)."""
+    cal = load_calibration(PROBLEMS / name)
+    assert list(cal.spec.targets) == ["speed_ratio_dolphin_fish"]
+    assert cal.spec.targets["speed_ratio_dolphin_fish"].value >= 1.5
+    assert cal.spec.regularization == 0.0
+    assert all(p.path.split(".")[1] in {"fins", "head", "amplitude_scales", "fin_phase"}
+               for p in cal.parameters)
+    assert any(p.path == "gait.fin_phase" for p in cal.parameters)   # the starts vary it

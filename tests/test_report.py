@@ -47,25 +47,35 @@ def test_fig5_verdicts(speed, peak, moment, speeds, expected):
     assert verdicts(fig5_checks(speed, peak, moment, speeds)) == expected
 
 
-def case6(alpha, d_left, rate, turned, d_right=5.0):
+def case6(alpha, d_left, rate, turned, d_right=5.0, speed=0.3):
     return {"alpha": alpha, "d_left": d_left, "d_right": d_right, "pitch_rate": rate,
-            "turned": turned}
+            "turned": turned, "speed": speed}
 
 
 def test_fig6_verdicts_with_both_sign_readings():
-    cases = [case6(0.0, 5, 0.0, 0.0), case6(0.4, 5, 0.05, 3.0), case6(0.8, 5, 0.07, 7.0),
-             case6(0.0, 4, 0.03, 3.0)]
+    # alpha peaks inside the range (0.8), beyond it falls (1.2)
+    sym = [case6(0.0, 5, 0.0, 0.0), case6(0.4, 5, 0.05, 3.0), case6(0.8, 5, 0.07, 7.0),
+           case6(1.2, 5, 0.06, 6.5)]
+    # the unequal drives: slower rate than alpha = 0.8 but, slower swimming, a tighter path
+    cases = sym + [case6(0.0, 4, 0.03, 3.0, speed=0.28), case6(0.0, 1, 0.06, 6.0, speed=0.15)]
     checks = fig6_checks(cases)
-    # grows; descends as stated (Z up): no; Z-down reading: yes; circles; unequal drives
-    # stronger than every alpha: no (0.03 < 0.07)
-    assert verdicts(checks) == [True, False, True, True, False]
-    assert "as strong as α ≈ 0.24" in checks[-1].value       # interpolated: 0.03 of 0.05
-    nose_down = [case6(0.0, 5, 0.0, 0.0), case6(0.8, 5, -0.2, -7.0), case6(0.0, 4, -0.3, -7)]
-    assert verdicts(fig6_checks(nose_down)) == [True, True, False, True, True]
-    no_loop = [case6(0.0, 5, 0.0, 0.0), case6(0.8, 5, 0.07, 6.0)]
+    # grows up to a bracketed peak; descends as stated (Z up): no; Z-down reading: yes;
+    # circles; by rate: no (0.06 < 0.07); by curvature: yes (0.06/0.15 = 0.4 > 0.07/0.3)
+    assert verdicts(checks) == [True, False, True, True, False, True]
+    assert "strongest α (0.8 rad): 0.0700 rad/s" in checks[4].value
+    assert "d_l = 1: 0.4000" in checks[5].value and "0.2333 1/m" in checks[5].value
+    nose_down = [case6(0.0, 5, 0.0, 0.0), case6(0.8, 5, -0.2, -7.0), case6(1.2, 5, -0.1, -7),
+                 case6(0.0, 4, -0.3, -7)]
+    assert verdicts(fig6_checks(nose_down)) == [True, True, False, True, True, True]
+    no_loop = [case6(0.0, 5, 0.0, 0.0), case6(0.8, 5, 0.07, 6.0), case6(1.2, 5, 0.05, 5.0)]
     assert verdicts(fig6_checks(no_loop))[3] is False        # 6.0 < 2 pi: not closed
-    not_growing = [case6(0.0, 5, 0.0, 0.0), case6(0.4, 5, 0.08, 7), case6(0.8, 5, 0.07, 7)]
+    not_growing = [case6(0.0, 5, 0.0, 0.0), case6(0.4, 5, 0.08, 7), case6(0.8, 5, 0.07, 7),
+                   case6(1.2, 5, 0.09, 7)]
     assert verdicts(fig6_checks(not_growing))[0] is False
+    # the strongest alpha is the last one sampled: the peak is not bracketed
+    unbracketed = [case6(0.0, 5, 0.0, 0.0), case6(0.4, 5, 0.05, 7), case6(0.8, 5, 0.07, 7)]
+    checks = fig6_checks(unbracketed)
+    assert verdicts(checks)[0] is False and len(checks) == 4   # no unequal drive: no check
 
 
 def test_fig7_verdicts():
@@ -111,7 +121,7 @@ def _tiny(tmp_path: Path, name: str, extra: dict, duration: float = 3.0) -> Path
 def tiny_config(tmp_path: Path) -> ReportConfig:
     fig5 = _tiny(tmp_path, "paper_fig5.yaml", {}, duration=2.0)
     fig6 = _tiny(tmp_path, "paper_fig6_angle_of_attack.yaml", {"sweep": {"case": {
-        "gait.angle_of_attack": [0.0, 0.4, 0.0], "gait.drive.left": [5, 5, 4]}}})
+        "gait.angle_of_attack": [0.0, 0.4, 1.2, 0.0], "gait.drive.left": [5, 5, 5, 4]}}})
     fig7 = _tiny(tmp_path, "paper_fig7_speed_vs_alpha.yaml",
                  {"sweep": {"gait.angle_of_attack": [0.0, 0.3, 0.6]}})
     fig8 = _tiny(tmp_path, "paper_fig8_fish_vs_dolphin.yaml",
@@ -120,14 +130,20 @@ def tiny_config(tmp_path: Path) -> ReportConfig:
         "parameters": {"robot_overrides.fins.area": {"min": 0.0035, "max": 0.021}},
         "targets": {"speed": {"value": 0.39}, "speed_ratio_dolphin_fish": {"value": 1.06}},
         "transcription": {"intervals": 12, "substeps": 2, "settle_cycles": 6}}}, duration=4.0)
-    return ReportConfig(fig5, fig6, fig7, fig8, cal, None, gif_seconds=0.5, gif_fps=4)
+    bound = _tiny(tmp_path, "bound_mode_ratio.yaml", {"calibrate": {
+        "parameters": {"robot_overrides.fins.area": {"min": 0.001, "max": 0.028},
+                       "gait.fin_phase": {"min": -3.14159, "max": 3.14159}},
+        "targets": {"speed_ratio_dolphin_fish": {"value": 2.0}}, "regularization": 0.0,
+        "transcription": {"intervals": 12, "substeps": 2, "settle_cycles": 6}}}, duration=4.0)
+    return ReportConfig(fig5, fig6, fig7, fig8, cal, None, (bound,), (0.0, 2.0),
+                        gif_seconds=0.5, gif_fps=4)
 
 
 def test_report_building_blocks_run_on_a_tiny_configuration(tmp_path):
     out = tmp_path / "report"
     out.mkdir()
     sections = build_report(tiny_config(tmp_path), out, jobs=1)
-    assert set(sections) == {"fig5", "fig6", "fig7", "fig8", "calibration"}
+    assert set(sections) == {"fig5", "fig6", "fig7", "fig8", "calibration", "bounds"}
     for section in sections.values():
         assert section.checks and all(c.passed in (True, False, None) for c in section.checks)
         for name in section.files:
@@ -144,10 +160,18 @@ def test_report_building_blocks_run_on_a_tiny_configuration(tmp_path):
     speed = sections["fig5"].data["forward_speed"]
     assert f"{speed * 100:.2f} cm/s" in text
     data = json.loads((out / "report.json").read_text())
-    assert len(data["checks"]) == n_pass + n_fail
+    assert len(data["checks"]) == sum(len(s.checks) for s in sections.values())
+    assert sum(c["verdict"] == "—" for c in data["checks"]) == 1       # the bound's row
     assert math.isclose(data["sections"]["fig5"]["forward_speed"], speed)
     assert sections["fig8"].data["drive"] == [0.5, 1.0, 5.0]
-    assert "ratio_diagnostics" in sections["calibration"].data
+    # the bound: one fit per start, the best kept, verified; an information row
+    (bound,) = sections["bounds"].data["bounds"]
+    assert [r["start_fin_phase"] for r in bound["runs"]] == [0.0, 2.0]
+    assert bound["best"]["ratio_simulation"] == max(r["ratio_simulation"] for r in bound["runs"])
+    # maximising the ratio moves it up from where it started (the fit is not a no-op)
+    assert bound["best"]["ratio_simulation"] > bound["best"]["ratio_at_estimates"]
+    assert [c.passed for c in sections["bounds"].checks] == [None]
+    assert "## Can the model give dolphin mode +6 %?" in text
     assert (out / "fig5" / "animation.gif").stat().st_size < 2_000_000
 
 

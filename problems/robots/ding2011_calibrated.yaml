@@ -2,7 +2,6 @@
 # ding2011_estimated.yaml with the fitted values marked 'fitted' in their source.
 # Do not edit by hand: re-run the calibration.
 # Fit status: fitted, targets NOT met: speed_ratio_dolphin_fish.
-# At a bound of the fit (not determined by the targets): fins.area at min.
 #
 # The amphibious robot of Ding et al. (IFAC 2011), parameters ESTIMATED.
 #
@@ -13,7 +12,7 @@
 # section 6): a head of ~0.32 m carrying the swivel unit and electronics, four posterior links
 # with standard-size servos, the last carrying the fluke.
 name: ding2011_calibrated
-description: 'Estimated parameter set for the Ding et al. (2011) amphibious robot: head + 4 posterior body links (J1-J4) + a pair of pectoral fins (J5, J6). Estimates, not measurements. Calibrated: head.cross_section, body.3.normal_area, fins.area fitted by gaitopt calibrate problems/calibrate_paper.yaml.'
+description: 'Estimated parameter set for the Ding et al. (2011) amphibious robot: head + 4 posterior body links (J1-J4) + a pair of pectoral fins (J5, J6). Estimates, not measurements. Calibrated: head.cross_section, body.3.normal_area fitted by gaitopt calibrate problems/calibrate_paper.yaml.'
 water_density: {value: 1000, unit: kg/m^3, source: 'paper, section 3.2'}
 gravity: {value: 9.81, unit: m/s^2, source: standard}
 head:
@@ -24,7 +23,7 @@ head:
   centroid_offset: {value: 0.16, unit: m, source: 'estimate: mid-head'}
   normal_area: {value: 0.03, unit: m^2, source: 'estimate: 0.32 m x 0.12 m planform, x0.8 for the rounded outline'}
   lateral_area: {value: 0.026, unit: m^2, source: 'estimate: 0.32 m x 0.10 m side view, x0.8'}
-  cross_section: {value: 0.019741, unit: m^2, source: fitted by gaitopt calibrate problems/calibrate_paper.yaml (estimate was 0.0094 m^2), note: 'the estimate''s source: estimate: ellipse 0.12 m x 0.10 m'}
+  cross_section: {value: 0.0196319, unit: m^2, source: fitted by gaitopt calibrate problems/calibrate_paper.yaml (estimate was 0.0094 m^2), note: 'the estimate''s source: estimate: ellipse 0.12 m x 0.10 m'}
   span: {value: 0.12, unit: m, source: 'estimate: head width'}
 body:
 - length: {value: 0.08, unit: m, source: 'estimate: one servo module'}
@@ -53,7 +52,7 @@ body:
   inertia: {value: 0.00056, unit: kg*m^2, source: 'estimate: m l^2 / 12'}
   com_offset: {value: 0.06, unit: m, source: 'estimate: servo end heavier than the fluke'}
   centroid_offset: {value: 0.1, unit: m, source: 'estimate: area dominated by the fluke'}
-  normal_area: {value: 0.0268894, unit: m^2, source: fitted by gaitopt calibrate problems/calibrate_paper.yaml (estimate was 0.018 m^2), note: 'the estimate''s source: estimate: fluke 0.20 m span x 0.08 m chord + stem'}
+  normal_area: {value: 0.0275339, unit: m^2, source: fitted by gaitopt calibrate problems/calibrate_paper.yaml (estimate was 0.018 m^2), note: 'the estimate''s source: estimate: fluke 0.20 m span x 0.08 m chord + stem'}
   span: {value: 0.2, unit: m, source: 'estimate: fluke span'}
 fins:
   count: 2
@@ -63,7 +62,7 @@ fins:
   inertia: {value: 2.45e-05, unit: kg*m^2, source: 'estimate: m l^2 / 12'}
   com_offset: {value: 0.035, unit: m, source: 'estimate: mid-chord'}
   centroid_offset: {value: 0.035, unit: m, source: 'estimate: mid-chord'}
-  area: {value: 0.0035, unit: m^2, source: fitted by gaitopt calibrate problems/calibrate_paper.yaml (estimate was 0.007 m^2; at the fit's lower bound), note: 'the estimate''s source: estimate: 0.07 m chord x 0.10 m span'}
+  area: {value: 0.007, unit: m^2, source: 'estimate: 0.07 m chord x 0.10 m span'}
   span: {value: 0.1, unit: m, source: estimate}
 hydrodynamics:
   normal_coefficient: {value: 1.28, unit: '1', source: 'paper, section 3.2 (flat plate, Benson 2004)'}
