@@ -2,8 +2,8 @@
 # Paper: average forward speed 34.7 cm/s, peak moment about (X, Z) ~ 1 N*m.
 name: paper_fig5
 description: Dolphin-like forward swimming at d = 5 (1.65 Hz), alpha = 0, from rest.
-# The robot: the estimated set with the three values fitted by
-# `gaitopt calibrate problems/calibrate_paper.yaml` (head cross-section, fluke area, fin area;
+# The robot: the estimated set with the two values fitted by
+# `gaitopt calibrate problems/calibrate_paper.yaml` (head cross-section, fluke area;
 # see results/paper/REPORT.md). The estimated set is robots/ding2011_estimated.yaml.
 robot: robots/ding2011_calibrated.yaml
 mode: dolphin

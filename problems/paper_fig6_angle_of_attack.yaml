@@ -16,8 +16,8 @@
 # ~2 pi / 115 s = 0.055 rad/s (the first ~5 s build up the speed).
 name: paper_fig6_angle_of_attack
 description: Paths for alpha = 0 ... 1.2 rad (d = 5) and for d_l = 4 ... 1 < d_r = 5.
-# The robot: the estimated set with the three values fitted by
-# `gaitopt calibrate problems/calibrate_paper.yaml` (head cross-section, fluke area, fin area;
+# The robot: the estimated set with the two values fitted by
+# `gaitopt calibrate problems/calibrate_paper.yaml` (head cross-section, fluke area;
 # see results/paper/REPORT.md). The estimated set is robots/ding2011_estimated.yaml.
 robot: robots/ding2011_calibrated.yaml
 mode: dolphin

@@ -16,8 +16,8 @@
 # with the forward speed (~10 s); the average is over the 3 whole cycles before t = 12 s.
 name: paper_fig7_speed_vs_alpha
 description: Speeds against the fins' angle of attack, dolphin mode, d = 5 (1.65 Hz).
-# The robot: the estimated set with the three values fitted by
-# `gaitopt calibrate problems/calibrate_paper.yaml` (head cross-section, fluke area, fin area;
+# The robot: the estimated set with the two values fitted by
+# `gaitopt calibrate problems/calibrate_paper.yaml` (head cross-section, fluke area;
 # see results/paper/REPORT.md). The estimated set is robots/ding2011_estimated.yaml.
 robot: robots/ding2011_calibrated.yaml
 mode: dolphin

@@ -11,8 +11,8 @@
 # to within ~0.2 %.
 name: paper_fig8_fish_vs_dolphin
 description: Speed against d = d_l = d_r from 0.5 to 5, dolphin and fish mode, alpha = 0.
-# The robot: the estimated set with the three values fitted by
-# `gaitopt calibrate problems/calibrate_paper.yaml` (head cross-section, fluke area, fin area;
+# The robot: the estimated set with the two values fitted by
+# `gaitopt calibrate problems/calibrate_paper.yaml` (head cross-section, fluke area;
 # see results/paper/REPORT.md). The estimated set is robots/ding2011_estimated.yaml.
 robot: robots/ding2011_calibrated.yaml
 mode: dolphin
