@@ -8,6 +8,7 @@ are the full factorial product of the axes::
       gait.angle_of_attack: [0.0, 0.1, 0.2]     # a dotted path into the problem: its values
       mode: [dolphin, fish]
       gait.drive.both: [1, 3, 5]                # alias: gait.drive.left and .right together
+      gait.drive.difference: [0, -1, -2]        # derived: d_l = d_r + value (d_r as set)
       pitching:                                 # a zip group: its paths take their i-th
         gait.drive.left: [5, 4]                 # values together (one axis of 2 values)
         gait.drive.right: [5, 5]
@@ -51,6 +52,12 @@ SWEEP_KEY = "sweep"
 ALIASES: dict[str, tuple[str, ...]] = {
     # d = d_l = d_r (the paper's Fig. 8): one swept value sets both drives
     "gait.drive.both": ("gait.drive.left", "gait.drive.right"),
+}
+# Derived paths: swept value v sets target = reference + v, after every plain path of the
+# case is set (so the reference may itself be swept).
+DERIVED: dict[str, tuple[str, str]] = {
+    # d_l - d_r (the paper's Fig. 6 pitching manoeuvre), the right drive held
+    "gait.drive.difference": ("gait.drive.left", "gait.drive.right"),
 }
 MAX_CASES = 10_000
 TRAJECTORY_PLOT_MAX = 10     # keep the (X, Z) paths for an overlay plot up to this many cases
@@ -210,7 +217,7 @@ def parse_axes(section: Any, where: str) -> tuple[Axis, ...]:
             values = _values(spec, where, entry)
             paths = list(_expand(name))
             rows = tuple(tuple(v for _ in paths) for v in values)
-        for path in paths:
+        for path in (DERIVED[p][0] if p in DERIVED else p for p in paths):
             if path in owner:
                 raise ProblemError(f"{where}: {entry}: {path} is also swept by "
                                    f"{SWEEP_KEY}.{owner[path]}")
@@ -260,6 +267,19 @@ def set_path(raw: dict[str, Any], path: str, value: Any, where: str) -> None:
             raise ProblemError(f"{where}: {here}: {parent} is {node!r}, not a mapping")
 
 
+def _derived(raw: dict[str, Any], path: str, reference: str, value: Any, where: str) -> float:
+    """reference + value for a derived path; ProblemError if either is not a number."""
+    node: Any = raw
+    for part in reference.split("."):
+        node = node.get(part) if isinstance(node, dict) else None
+    if not _is_number(node):
+        raise ProblemError(f"{where}: {path}: needs a number at {reference} (it sets "
+                           f"{DERIVED[path][0]} = {reference} + value), got {node!r}")
+    if not _is_number(value):
+        raise ProblemError(f"{where}: {path}: expected a number, got {value!r}")
+    return float(node) + float(value)
+
+
 def sweep_from_dict(raw: dict[str, Any], where: str, base_dir: Path) -> Sweep:
     """Validate a sweep problem mapping and every one of its cases.
 
@@ -297,7 +317,13 @@ def sweep_from_dict(raw: dict[str, Any], where: str, base_dir: Path) -> Sweep:
         case_where = f"{where}: sweep case {index + 1}/{n_cases} ({label})"
         case_raw = copy.deepcopy(base)
         for path, value in settings:
-            set_path(case_raw, path, value, case_where)
+            if path not in DERIVED:
+                set_path(case_raw, path, value, case_where)
+        for path, value in settings:
+            if path in DERIVED:
+                target, reference = DERIVED[path]
+                set_path(case_raw, target,
+                         _derived(case_raw, path, reference, value, case_where), case_where)
         case_raw["name"] = f"{name}_case{index + 1}"
         problem = problem_from_dict(case_raw, case_where, base_dir)
         cases.append(Case(index, coords, tuple(settings), label, case_where, case_raw,

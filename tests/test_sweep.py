@@ -90,6 +90,17 @@ def test_cases_are_validated_problems_with_the_values_set(tmp_path):
     assert "sweep" not in sweep.cases[0].raw
 
 
+def test_drive_difference_sets_the_left_drive_from_the_right():
+    """gait.drive.difference = d_l - d_r: d_l = d_r + value, d_r as the case sets it (here
+    swept too, on a later axis: the derived value is applied after every plain one)."""
+    raw = yaml.safe_load((PROBLEMS / "paper_fig5.yaml").read_text())
+    raw["sweep"] = {"gait.drive.difference": [0, -1, -2.5], "gait.drive.right": [5, 4]}
+    sweep = sweep_from_dict(raw, "x.yaml", PROBLEMS)
+    drives = [(c.problem.gait.drive.left, c.problem.gait.drive.right) for c in sweep.cases]
+    assert drives == [(5, 5), (4, 4), (4, 5), (3, 4), (2.5, 5), (1.5, 4)]
+    assert sweep.cases[2].label == "gait.drive.difference=-1, gait.drive.right=5"
+
+
 # --------------------------------------------------------------------------- bad input
 @pytest.mark.parametrize("grid, expect", [
     ({"gait.angle_of_atack": [0.0, 0.1]}, "gait.angle_of_atack: unknown key"),
@@ -101,8 +112,13 @@ def test_cases_are_validated_problems_with_the_values_set(tmp_path):
     ({"z": {"gait.drive.left": [1, 2], "gait.drive.right": [1]}}, "equal lengths"),
     ({"gait.drive.both": [1], "gait.drive.left": [2]}, "also swept by sweep.gait.drive.both"),
     ({"sweep.x": [1]}, "cannot set its own sweep section"),
+    ({"gait.drive.difference": [-1], "gait.drive.left": [2]},
+     "also swept by sweep.gait.drive.difference"),
+    ({"gait.drive.difference": ["-1"]}, "gait.drive.difference: expected a number"),
+    ({"gait.drive.difference": [-6]}, "gait.drive.left: Input should be greater than or equal to 0"),
 ], ids=["typo", "robot-typo", "bad-value-of-the-last-case", "bad-mode", "no-such-item",
-        "not-a-list", "zip-lengths", "swept-twice", "self"])
+        "not-a-list", "zip-lengths", "swept-twice", "self", "difference-and-left",
+        "difference-not-a-number", "difference-below-the-drive"])
 def test_bad_grid_is_one_line_exit_2_before_any_case_runs(grid, expect, tmp_path, capsys,
                                                           monkeypatch):
     def never(*args, **kwargs):
