@@ -356,7 +356,8 @@ def fig6_section(result, out: Path) -> Section:
                       if abs(row["pitch_rate"]) > STRAIGHT_PITCH_RATE else math.inf,
                       "vertical_speed": row["vertical_speed"]})
     duration = result.sweep.cases[0].problem.simulation.duration
-    files = ["fig6/trajectories.png", "fig6/sweep.csv"]
+    _save(fig6_pitch_figure(cases), out / "fig6" / "pitch.png")
+    files = ["fig6/trajectories.png", "fig6/pitch.png", "fig6/sweep.csv"]
     return Section("fig6", {"cases": cases, "duration": duration,
                             "robot": result.sweep.cases[0].problem.robot.name},
                    fig6_checks(cases), files)
@@ -500,6 +501,44 @@ def _save(fig: Figure, path: Path, dpi: int = 110) -> Path:
     finally:
         fig.clear()
     return path
+
+
+def fig6_pitch_figure(cases: Sequence[dict[str, float]]) -> Figure:
+    """Pitch rate and path curvature against each control: alpha (equal drives) and
+    d_r - d_l (alpha = 0), on shared y-axes, so the strongest case of each can be compared."""
+    fig = Figure(figsize=(9.0, 5.6), layout="constrained")
+    axes = fig.subplots(2, 2, sharey="row")
+    sym = sorted((c for c in cases if c["d_left"] == c["d_right"]), key=lambda c: c["alpha"])
+    asym = sorted((c for c in cases if c["d_left"] != c["d_right"]),
+                  key=lambda c: c["d_right"] - c["d_left"])
+    zero = [c for c in sym if c["alpha"] == 0][:1]      # the common reference case
+    series = ((sym, lambda c: c["alpha"], "angle of attack α [rad] (d_l = d_r)", "C0"),
+              (zero + asym, lambda c: c["d_right"] - c["d_left"],
+               "drive difference d_r − d_l (α = 0)", "C3"))
+    rows = ((lambda c: abs(c["pitch_rate"]), "|pitch rate| [rad/s]"),
+            (lambda c: abs(c["pitch_rate"]) / c["speed"] if c["speed"] > 0 else 0.0,
+             "path curvature [1/m]"))
+    for col, (group, x, xlabel, colour) in enumerate(series):
+        for row, (y, ylabel) in enumerate(rows):
+            ax = axes[row][col]
+            if group:
+                ax.plot([x(c) for c in group], [y(c) for c in group], "-o", ms=4,
+                        color=colour)
+            best = max((y(c) for c in sym), default=0.0)
+            ax.axhline(best, color="C0", lw=0.8, ls="--",
+                       label="strongest α" if col == 1 else None)
+            ax.grid(True, alpha=0.3)
+            if row == 1:
+                ax.set_xlabel(xlabel)
+            if col == 0:
+                ax.set_ylabel(ylabel)
+    axes[0][1].legend(fontsize="small", loc="lower right")
+    axes[0][0].set_title("(a) pitching by the fins' angle of attack", fontsize="medium",
+                         loc="left")
+    right = f" (d_r = {asym[0]['d_right']:g})" if asym else ""
+    axes[0][1].set_title(f"(b) pitching by unequal drives{right}", fontsize="medium",
+                         loc="left")
+    return fig
 
 
 def fig7_figure(data: dict[str, Any]) -> Figure:
@@ -794,7 +833,8 @@ def report_markdown(sections: dict[str, Section], config: ReportConfig,
           "more strongly\" is then read for the strongest case of each, by pitch rate and by "
           "the path's curvature (the lower drive also swims slower, so its path bends more "
           "tightly at a lower pitch rate); both readings are reported.", "",
-          "![Fig. 6](fig6/trajectories.png)", ""]
+          "![Fig. 6](fig6/trajectories.png)", "",
+          "![Fig. 6: pitch rate and curvature against each control](fig6/pitch.png)", ""]
     L += _table([[c.criterion, c.value, f"**{c.verdict}**"] for c in s6.checks],
                 ["criterion", "gaitopt", "verdict"])
 
