@@ -220,7 +220,7 @@ def cmd_optimize(args: argparse.Namespace) -> int:
 
     problem = load_problem(args.problem)     # a missing optimize: section fails in run()
     from .report.animation import MOTION_FILE, save_motion
-    from .report.optimization import report_markdown, write_figures
+    from .report.optimization import report_markdown, write_figures, write_race
     from .simulate import SimulationError, dumps
 
     out = Path(args.out) if args.out else Path("results") / problem.name
@@ -236,7 +236,8 @@ def cmd_optimize(args: argparse.Namespace) -> int:
         result.verification.orbit.save_csv(tmp / "trajectory.csv")
         write_figures(result, tmp)
         save_motion(result.verification.orbit, tmp / MOTION_FILE, mode=problem.spec.mode)
-        (tmp / "report.md").write_text(report_markdown(data, problem.name))
+        race = write_race(result, tmp) is not None
+        (tmp / "report.md").write_text(report_markdown(data, problem.name, race=race))
     sol, comp = result.solution, data["comparison"]
     if not sol.success:
         _error(f"{args.problem}: the solver failed ({sol.status} after {sol.iterations} "

@@ -124,3 +124,36 @@ def test_unwritable_formats_are_one_line_exit_2(name, expect, result_dir, tmp_pa
     line = _error_line(capsys)
     assert expect in line and str(out) in line
     assert list(tmp_path.iterdir()) == []
+
+
+def test_race_draws_every_entry_in_its_lane_from_the_same_start(result_dir, tmp_path):
+    """Two copies of one motion, the second shifted 1 m and 2 s (a different start):
+    the race draws both relative to their own start, so their lanes are the same picture
+    one lane apart; frames run to the shorter entry; different robots are refused."""
+    from gaitopt.report.animation import Motion, animate_race
+
+    motion = load_motion(result_dir / MOTION_FILE)
+    shifted = Motion(motion.time + 2.0, motion.points + np.array([1.0, 0.0])[:, None, None],
+                     motion.joint_names)
+    half = motion.time.size // 2
+    short = Motion(motion.time[:half], motion.points[:, :, :half], motion.joint_names)
+    gif = animate_race([("a", motion), ("b", shifted), ("c", short)], tmp_path / "race.gif",
+                       fps=10)
+    with Image.open(gif) as im:
+        assert im.n_frames == int(short.time[-1] * 10 + 1e-9) + 1
+        frame = np.asarray(im.convert("RGB")).astype(int)
+    # C0 (blue) and C2 (green) bodies both drawn: lanes of entries a and b
+    blue = np.all(np.abs(frame - [31, 119, 180]) < 30, axis=-1)
+    green = np.all(np.abs(frame - [44, 160, 44]) < 30, axis=-1)
+    assert blue.sum() > 50 and green.sum() > 50
+    # the same picture one lane lower: their columns coincide (same start, same motion)
+    cols_b = np.flatnonzero(blue.any(axis=0))
+    cols_g = np.flatnonzero(green.any(axis=0))
+    assert abs(np.median(cols_b) - np.median(cols_g)) <= 2
+    assert np.median(np.flatnonzero(green.any(axis=1))) > np.median(np.flatnonzero(
+        blue.any(axis=1)))                              # b's lane below a's
+    no_fins = Motion(motion.time, motion.points[:, :-2], motion.joint_names[:-1])
+    with pytest.raises(ValueError, match="different robots"):
+        animate_race([("a", motion), ("d", no_fins)], tmp_path / "x.gif")
+    with pytest.raises(ValueError, match="no entries"):
+        animate_race([], tmp_path / "y.gif")

@@ -105,10 +105,11 @@ def test_max_speed_is_verified_faster_than_the_paper_gait_and_within_limits(max_
     # started from rest, the optimised CPG settles onto the optimised orbit
     assert fig["settled_speed_rel_difference"] < 1e-2
     for name in ("report.md", "overlay.png", "body_wave.png", "trajectory.csv",
-                 "animation.npz"):
+                 "animation.npz", "race.gif"):
         assert (out / name).stat().st_size > 0
     report = (out / "report.md").read_text()
     assert "| forward speed |" in report and "Verified: **True**" in report
+    assert "![race](race.gif)" in report
 
 
 @pytest.mark.slow

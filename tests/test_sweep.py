@@ -115,7 +115,8 @@ def test_drive_difference_sets_the_left_drive_from_the_right():
     ({"gait.drive.difference": [-1], "gait.drive.left": [2]},
      "also swept by sweep.gait.drive.difference"),
     ({"gait.drive.difference": ["-1"]}, "gait.drive.difference: expected a number"),
-    ({"gait.drive.difference": [-6]}, "gait.drive.left: Input should be greater than or equal to 0"),
+    ({"gait.drive.difference": [-6]},
+     "gait.drive.left: Input should be greater than or equal to 0"),
 ], ids=["typo", "robot-typo", "bad-value-of-the-last-case", "bad-mode", "no-such-item",
         "not-a-list", "zip-lengths", "swept-twice", "self", "difference-and-left",
         "difference-not-a-number", "difference-below-the-drive"])

@@ -26,7 +26,7 @@ from __future__ import annotations
 import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 from matplotlib.animation import AbstractMovieWriter, FFMpegWriter, PillowWriter
@@ -266,22 +266,37 @@ def _figure(width: float, height: float) -> Figure:
     return fig
 
 
-def _draw(ax: Axes, layout: _Layout, mode: str = "dolphin") -> _Artists:
-    """The robot's artists, empty until updated."""
+def _robot(ax: Axes, layout: _Layout, color: str = "C0", fin_color: str = "C1",
+           label: str | None = None, path_label: str | None = "path of J1",
+           fin_label: str | None = "fins") -> _Artists:
+    """One robot's artists (empty until updated) in the axes."""
+    path, = ax.plot([], [], ls="--", lw=1.0, color=color if label else "0.5", alpha=0.7,
+                    label=path_label)
+    body, = ax.plot([], [], "-o", lw=3.0, ms=3.5, color=color, solid_capstyle="round",
+                    label=label)
+    head, = ax.plot([], [], "-", lw=7.0, color=color, solid_capstyle="round")
+    fins = None
+    if layout.has_fins:
+        fins, = ax.plot([], [], "-", lw=2.5, color=fin_color, solid_capstyle="round",
+                        label=fin_label)
+    clock = ax.text(0.01, 0.97, "", transform=ax.transAxes, ha="left", va="top",
+                    family="monospace")
+    return _Artists(head, body, fins, path, clock)
+
+
+def _axes_labels(ax: Axes, mode: str) -> None:
     ax.set_aspect("equal", adjustable="box")
     ax.set_xlabel("$x$ [m]")
     ax.set_ylabel("$y$ [m] (horizontal plane)" if mode == "fish" else "$z$ [m]")
     ax.grid(True, alpha=0.3)
-    path, = ax.plot([], [], ls="--", lw=1.0, color="0.5", label="path of J1")
-    body, = ax.plot([], [], "-o", lw=3.0, ms=3.5, color="C0", solid_capstyle="round")
-    head, = ax.plot([], [], "-", lw=7.0, color="C0", solid_capstyle="round")
-    fins = None
-    if layout.has_fins:
-        fins, = ax.plot([], [], "-", lw=2.5, color="C1", solid_capstyle="round", label="fins")
-    clock = ax.text(0.01, 0.97, "", transform=ax.transAxes, ha="left", va="top",
-                    family="monospace")
+
+
+def _draw(ax: Axes, layout: _Layout, mode: str = "dolphin") -> _Artists:
+    """The robot's artists, empty until updated."""
+    _axes_labels(ax, mode)
+    art = _robot(ax, layout)
     ax.legend(loc="upper right", fontsize="small")
-    return _Artists(head, body, fins, path, clock)
+    return art
 
 
 def _update(art: _Artists, layout: _Layout, points: np.ndarray, hinge: np.ndarray,
@@ -344,6 +359,89 @@ def animate(result: SimulationResult | Motion, path: str | Path, fps: float = 25
         for k, i in enumerate(index):
             ax.set_xlim(left[k], left[k] + width)
             _update(art, layout, points, hinge, k, float(result.time[i]))
+            writer.grab_frame()
+    fig.clear()
+    return path
+
+
+def animate_race(entries: Sequence[tuple[str, SimulationResult | Motion]], path: str | Path,
+                 fps: float = 12, speedup: float = 1.0, max_seconds: float | None = None,
+                 mode: str = "dolphin") -> Path:
+    """Animate several robots swimming side by side from the same start, in one still view.
+
+    Each entry is drawn in its own lane: its motion relative to its own start, shifted
+    across the direction of travel by one lane per entry (a drawing offset only), so that
+    the gaits race on the same x-axis. Frame k shows every entry at the same time
+    ``k * speedup / fps``; the animation ends with the shortest entry, or at ``max_seconds``.
+
+    Parameters
+    ----------
+    entries : sequence of (label, SimulationResult or Motion)
+        The gaits to compare, with the same drawing layout (robot topology).
+    path : str or Path
+        ``.gif`` or ``.mp4`` (ffmpeg).
+    fps, speedup, max_seconds : as :func:`animate`.
+    mode : str
+        The plane of motion, for the axis labels.
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    ValueError
+        No entries, entries of different layouts, or what :func:`animate` raises.
+    """
+    if not entries:
+        raise ValueError("animate_race: no entries")
+    path = Path(path)
+    writer = _writer(path, fps)
+    layouts = {_Layout.of(result) for _, result in entries}
+    if len(layouts) != 1:
+        raise ValueError("animate_race: the entries draw different robots")
+    layout = layouts.pop()
+    end = min(float(r.time[-1] - r.time[0]) for _, r in entries)
+    if max_seconds is not None:
+        if max_seconds <= 0:
+            raise ValueError(f"max_seconds must be positive (got {max_seconds})")
+        end = min(end, max_seconds)
+    if fps <= 0 or speedup <= 0:
+        raise ValueError(f"fps and speedup must be positive (got {fps}, {speedup})")
+    frames = np.arange(int(np.floor(end * fps / speedup + 1e-9)) + 1) * speedup / fps
+    lanes = []
+    for _, r in entries:
+        t = r.time - r.time[0]
+        index = np.rint(np.interp(frames, t, np.arange(t.size))).astype(int)
+        pts = r.points[:, :, index] - r.points[:, 1:2, :1]     # relative to J1 at the start
+        lanes.append(pts)
+    chain = lanes[0][:, : 2 + layout.n_body, 0]
+    length = float(np.sum(np.hypot(*np.diff(chain, axis=1))))
+    spread = max(float(np.ptp(p[1])) for p in lanes)
+    gap = max(0.6 * length, spread + 0.3 * length)
+    for i, pts in enumerate(lanes):
+        pts[1] -= i * gap
+    xs = np.concatenate([p[0].ravel() for p in lanes])
+    zs = np.concatenate([p[1].ravel() for p in lanes])
+    margin = 0.15 * length
+    xlim = (float(xs.min()) - margin, float(xs.max()) + margin)
+    zlim = (float(zs.min()) - margin, float(zs.max()) + 2.5 * margin)
+    fig = _figure(xlim[1] - xlim[0], zlim[1] - zlim[0])
+    ax = fig.axes[0]
+    _axes_labels(ax, mode)
+    ax.set_xlim(*xlim)
+    ax.set_ylim(*zlim)
+    arts = [_robot(ax, layout, color=f"C{2 * i}", fin_color=f"C{2 * i + 1}", label=label,
+                   path_label=None, fin_label=None)
+            for i, (label, _) in enumerate(entries)]
+    for art in arts[1:]:
+        art.clock.set_visible(False)
+    ax.legend(loc="upper right", fontsize="small")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with writer.saving(fig, str(path), dpi=DPI):
+        for k, t in enumerate(frames):
+            for art, pts in zip(arts, lanes):
+                _update(art, layout, pts, pts[:, 1, :], k, float(t))
             writer.grab_frame()
     fig.clear()
     return path

@@ -111,14 +111,35 @@ def write_figures(result, out_dir: Path) -> list[Path]:
     return paths
 
 
+RACE_FILE = "race.gif"
+RACE_SECONDS = 6.0       # of simulated time, from rest
+RACE_FPS = 12.0
+
+
+def write_race(result, out_dir: Path) -> Path | None:
+    """``race.gif``: the paper's gait and the optimum swimming side by side from rest (the
+    first RACE_SECONDS s). None when the optimum has no run from rest (a periodic problem
+    with ``verification.settle_cycles: 0``)."""
+    from .animation import animate_race
+
+    periodic = result.problem.spec.optimize.kind == "periodic"
+    optimum = result.verification.settled if periodic else result.verification.orbit
+    if optimum is None:
+        return None
+    return animate_race([("paper gait", result.baseline), ("optimised", optimum)],
+                        Path(out_dir) / RACE_FILE, fps=RACE_FPS, max_seconds=RACE_SECONDS,
+                        mode=result.problem.spec.mode)
+
+
 def _fmt(v: float) -> str:
     if v is None or (isinstance(v, float) and not math.isfinite(v)):
         return "—"
     return f"{v:.4g}"
 
 
-def report_markdown(summary: dict, problem_name: str) -> str:
-    """The comparison report, built from summary.json's content only."""
+def report_markdown(summary: dict, problem_name: str, race: bool = False) -> str:
+    """The comparison report, built from summary.json's content only (and, with ``race``,
+    embedding race.gif)."""
     comp = summary["comparison"]
     base, opt = comp["paper_gait"], comp["optimised"]
     rows = [("forward speed", "forward_speed", "m/s"), ("vertical speed", "vertical_speed", "m/s"),
@@ -162,4 +183,7 @@ def report_markdown(summary: dict, problem_name: str) -> str:
         lines += ["", "Failed: " + "; ".join(ver["failures"])]
     lines += ["", "## Figures", "", "![overlay](overlay.png)", "", "![body wave](body_wave.png)",
               ""]
+    if race:
+        lines += [f"Both gaits from rest, the first {RACE_SECONDS:g} s of simulated time "
+                  "(lanes offset for display):", "", f"![race]({RACE_FILE})", ""]
     return "\n".join(lines)

@@ -487,8 +487,9 @@ def bound_checks(bounds: Sequence[dict[str, Any]]) -> list[Check]:
         out.append(Check(
             "Fig. 8", f"the largest dolphin/fish ratio the parameters that tell the modes apart "
                       f"can give, {model} (`{Path(b['problem_file']).name}`)",
-            f"{best['ratio_simulation']:.4f} ({'reaches' if best['ratio_simulation'] >= lo else 'short of'} "
-            f"{lo:g}–{hi:g}); " + (", ".join(at) + " of the wide bounds" if at else "no bound active"),
+            f"{best['ratio_simulation']:.4f} ("
+            f"{'reaches' if best['ratio_simulation'] >= lo else 'short of'} {lo:g}–{hi:g}); "
+            + (", ".join(at) + " of the wide bounds" if at else "no bound active"),
             None))
     return out
 
