@@ -11,8 +11,9 @@ import pytest
 import yaml
 
 from gaitopt.cli import main
-from gaitopt.report.paper import (ReportConfig, build_report, fig5_checks, fig6_checks,
-                                  fig7_checks, fig8_checks, settle_cycle)
+from gaitopt.report.paper import ReportConfig, build_report
+from gaitopt.report.paper_checks import (fig5_checks, fig6_checks, fig7_checks, fig8_checks,
+                                         settle_cycle)
 
 from .conftest import PROBLEMS
 

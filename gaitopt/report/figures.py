@@ -162,10 +162,12 @@ def joints_figure(result: SimulationResult, title: str = "") -> Figure:
     return fig
 
 
-def save_figure(fig: Figure, path: Path) -> Path:
-    """Write a figure as PNG and release its memory."""
+def save_figure(fig: Figure, path: Path, dpi: int = DPI) -> Path:
+    """Write a figure as PNG (creating its folder) and release its memory."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
     try:
-        fig.savefig(path, dpi=DPI)
+        fig.savefig(path, dpi=dpi)
     finally:
         fig.clear()
     return path
