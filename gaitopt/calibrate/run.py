@@ -1,0 +1,164 @@
+"""Running a calibration: the fit, its verification by simulation from rest, the result."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any, Callable
+
+
+from .. import __version__
+from ..problem import Problem
+from .nlp import CalibrationNLP, Fit
+from .spec import Calibration, QUANTITIES
+
+
+# --------------------------------------------------------------------------- run it
+@dataclass
+class CalibrationResult:
+    calibration: Calibration
+    fit: Fit
+    simulated: dict[str, dict[str, float]]          # per mode, from rest, fitted values
+    simulated_estimate: dict[str, dict[str, float]]  # per mode, from rest, the estimates
+    simulated_quantities: dict[str, float]
+    wall_time: float
+
+    @property
+    def residuals(self) -> dict[str, float]:
+        return {name: (self.fit.quantities[name] - t.value) / t.value
+                for name, t in self.calibration.spec.targets.items()}
+
+    @property
+    def residuals_simulated(self) -> dict[str, float]:
+        return {name: (self.simulated_quantities[name] - t.value) / t.value
+                for name, t in self.calibration.spec.targets.items()}
+
+    @property
+    def met(self) -> dict[str, bool]:
+        """A target is met if both the NLP's and the simulation's residual are within its
+        tolerance."""
+        targets = self.calibration.spec.targets
+        return {name: abs(self.residuals[name]) <= t.tolerance and
+                abs(self.residuals_simulated[name]) <= t.tolerance
+                for name, t in targets.items()}
+
+    @property
+    def agreement(self) -> dict[str, float]:
+        """Relative difference simulation vs NLP, per target quantity."""
+        return {name: (self.simulated_quantities[name] - v) / v
+                for name, v in self.fit.quantities.items()}
+
+    @property
+    def verified(self) -> bool:
+        tol = self.calibration.spec.verification.agreement
+        return all(abs(d) <= tol for d in self.agreement.values())
+
+    @property
+    def status(self) -> str:
+        if not self.fit.success:
+            return "solver failed"
+        if not self.verified:
+            return "fitted, NOT verified by simulation"
+        missed = [n for n, ok in self.met.items() if not ok]
+        if missed:
+            return "fitted, targets NOT met: " + ", ".join(missed)
+        return "fitted, all targets met"
+
+    def to_json(self) -> dict[str, Any]:
+        cal, fit = self.calibration, self.fit
+        targets = []
+        for name, t in cal.spec.targets.items():
+            q = QUANTITIES[name]
+            targets.append({
+                "name": name, "description": q.description, "unit": q.unit,
+                "modes": list(cal.target_modes(name)),
+                "target": t.value, "weight": t.weight, "tolerance": t.tolerance,
+                "at_estimates_nlp": fit.initial_quantities[name],
+                "achieved_nlp": fit.quantities[name],
+                "achieved_simulation": self.simulated_quantities[name],
+                "residual_nlp": self.residuals[name],
+                "residual_simulation": self.residuals_simulated[name],
+                "simulation_vs_nlp": self.agreement[name],
+                "met": self.met[name]})
+        params = []
+        for p in cal.parameters:
+            v = fit.values[p.path]
+            params.append({"path": p.path, "unit": p.unit, "estimate": p.estimate,
+                           "fitted": v, "min": p.min, "max": p.max,
+                           "fitted_over_estimate": v / p.estimate if p.estimate else None,
+                           "at_bound": next((b.rsplit(" ", 1)[-1] for b in fit.active_bounds
+                                             if b.startswith(p.path + " ")), None)})
+        return {
+            "name": cal.name, "problem_file": cal.path, "gaitopt_version": __version__,
+            "status": self.status,
+            "parameters": params,
+            "targets": targets,
+            "objective": {"value": fit.objective, "form": "sum_i w_i ((y_i - y_i*) / y_i*)^2 "
+                          "+ lambda sum_j ((theta_j - theta_j^est) / |theta_j^est|)^2",
+                          "regularization": cal.spec.regularization},
+            "sensitivities": {
+                "definition": "(dy/y) / (dtheta/theta) at the fit, through the periodic "
+                              "orbits (implicit-function theorem on the orbit equations)",
+                "normalised": fit.sensitivities, "raw_SI": fit.sensitivities_raw},
+            "solver": {"return_status": fit.status, "success": fit.success,
+                       "iterations": fit.iterations, "solves": fit.solves,
+                       "solve_time_s": fit.solve_time, "build_time_s": fit.build_time,
+                       "wall_time_s": self.wall_time},
+            "transcription": {"intervals": cal.spec.transcription.intervals,
+                              "substeps": cal.spec.transcription.substeps,
+                              "cpg": "closed-form limit cycle",
+                              "peak_moment": "exact max over the K x substeps RK4 sample "
+                                             "points (pinned arg-max with inequalities)",
+                              "peak_sample": fit.peak_index,
+                              "modes": list(cal.modes)},
+            "verification": {
+                "method": "forward simulation from rest (CVODES, CPG ODE), the problem's "
+                          "simulation settings; forward speed and peak |M_Theta| over the "
+                          f"last {cal.problem.simulation.average_cycles} cycles",
+                "agreement_tolerance": cal.spec.verification.agreement,
+                "verified": self.verified,
+                "fitted": self.simulated, "estimates": self.simulated_estimate},
+        }
+
+
+def _sim_figures(problem: Problem) -> dict[str, float]:
+    from ..simulate import simulate
+
+    res = simulate(problem)
+    cycles = problem.simulation.average_cycles
+    s = res.summary(cycles)
+    w = res.window(cycles)
+    return {"forward_speed": s["average_speed"]["forward"],
+            "resultant_speed": s["average_speed"]["resultant"],
+            "vertical_speed": s["average_speed"]["vertical"],
+            "peak_abs_moment_steady": s["peak_abs_moment_steady"],
+            "peak_abs_moment_all": s["peak_abs_moment"],
+            "mean_pitch": s["mean_pitch"],
+            "window_start_s": float(res.time[w][0]), "duration_s": float(res.time[-1])}
+
+
+def simulated_quantity(name: str, own: str, sims: dict[str, dict[str, float]]) -> float:
+    """A target quantity from simulations from rest (forward speed, steady peak |M|)."""
+    q = QUANTITIES[name]
+    mode = q.modes[0] if q.modes else own
+    if name == "speed_ratio_dolphin_fish":
+        return sims["dolphin"]["forward_speed"] / sims["fish"]["forward_speed"]
+    if name.endswith("speed"):
+        return sims[mode]["forward_speed"]
+    return sims[mode]["peak_abs_moment_steady"]
+
+
+def run_calibration(cal: Calibration,
+                    stage: Callable[[str], None] | None = None) -> CalibrationResult:
+    """Fit, then verify by simulation from rest (fitted values and estimates)."""
+    start = time.perf_counter()
+    say = stage or (lambda text: None)
+    say("building the NLP")
+    nlp = CalibrationNLP(cal)
+    fit = nlp.solve(say)
+    say("verifying by simulation from rest")
+    sims = {m: _sim_figures(cal.variant(fit.values, m)) for m in cal.modes}
+    est = {m: _sim_figures(cal.variant({}, m)) for m in cal.modes}
+    own = cal.problem.spec.mode
+    simq = {name: simulated_quantity(name, own, sims) for name in cal.spec.targets}
+    return CalibrationResult(cal, fit, sims, est, simq, time.perf_counter() - start)
