@@ -113,10 +113,11 @@ def cmd_animate(args: argparse.Namespace) -> int:
         _error(f"{folder}: not a result folder (no such folder)")
         return EXIT_BAD_INPUT
     if not (folder / MOTION_FILE).is_file():
-        what = ("has no " + MOTION_FILE + " (re-run `gaitopt simulate`: older versions did "
-                "not save it)") if (folder / "summary.json").is_file() else (
+        what = ("has no " + MOTION_FILE + " (re-run the job: older versions did not save "
+                "it)") if (folder / "summary.json").is_file() else (
                 "has neither summary.json nor " + MOTION_FILE)
-        _error(f"{folder}: not a result folder of `gaitopt simulate`: it {what}")
+        _error(f"{folder}: not a result folder of `gaitopt simulate` or `gaitopt optimize`: "
+               f"it {what}")
         return EXIT_BAD_INPUT
     try:
         motion = load_motion(folder / MOTION_FILE)
@@ -380,7 +381,9 @@ def cmd_report(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="gaitopt", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(
+        prog="gaitopt", description="Simulate and optimise the gaits of CPG-driven swimming "
+        "robots (the model of Ding et al., IFAC 2011) from YAML problem files.")
     parser.add_argument("--version", action="version", version=f"gaitopt {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
@@ -390,7 +393,8 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--quiet", action="store_true", help="no progress bar")
     sim.set_defaults(func=cmd_simulate)
 
-    ani = sub.add_parser("animate", help="animate a result folder of `gaitopt simulate`")
+    ani = sub.add_parser("animate", help="animate a result folder of `gaitopt simulate` or "
+                                            "`gaitopt optimize`")
     ani.add_argument("result_dir", help="folder written by `gaitopt simulate`")
     ani.add_argument("--out", help="output file, .gif or .mp4 (needs ffmpeg); "
                                    "default: RESULT_DIR/animation.gif")
