@@ -248,7 +248,9 @@ def cmd_optimize(args: argparse.Namespace) -> int:
     line = (f"{problem.name}: {data['objective']['name']} -> forward speed "
             f"{speed * 100:.2f} cm/s (paper gait {comp['paper_gait']['forward_speed'] * 100:.2f}"
             f"), peak |M_Theta| {comp['optimised']['peak_abs_moment']:.3f} N*m, "
-            f"{sol.iterations} iterations, {sol.solve_time:.2f} s solve -> {out}")
+            f"{sol.iterations} iterations, {sol.solve_time:.2f} s solve"
+            + (f" (best of {len(result.starts)} starts)" if len(result.starts) > 1 else "")
+            + f" -> {out}")
     print(line)
     if not result.verification.verified:
         _error(f"{args.problem}: solved but NOT verified by simulation: "

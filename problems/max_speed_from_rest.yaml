@@ -1,9 +1,9 @@
-# Fastest start: from rest (the paper's Fig. 5 start), maximise the average forward speed over
-# the last second of a 3 s horizon, within the servo limits. The joints follow the CPG's exact
-# rise from rest (phases at their biases, r = R (1 - (1 + a t/2) exp(-a t/2))); `cpg:
+# Fastest level start: from rest (the paper's Fig. 5 start), maximise the average forward speed
+# over the last second of a 3 s horizon, swimming level over it, within the servo limits. The
+# joints follow the CPG's exact rise from rest (phases at their biases, r = R (1 - (1 + a t/2) exp(-a t/2))); `cpg:
 # integrated` integrates the oscillators at the nodes instead (same optimum, ~100x slower).
 name: max_speed_from_rest
-description: Transient gait from rest; maximise the average forward speed over t = 2..3 s.
+description: Transient gait from rest; maximise the average forward speed over t = 2..3 s, level.
 robot: robots/ding2011_estimated.yaml
 mode: dolphin
 cpg:
@@ -16,6 +16,14 @@ optimize:
   objective: max_speed
   horizon: 3.0                             # s
   final_window: 1.0                        # s: 80 whole intervals of 12.5 ms
+  # no net climb or descent over the window: without it the optimum found from the gait
+  # climbs at 0.128 m/s (the start-up leaves a pitch that neutral buoyancy never removes)
+  level_window: true
+  # The transient NLP has local optima (from the gait's 1.65 Hz alone: 0.820 m/s level; from
+  # 2.0 Hz: 1.040 m/s): it is also solved from these starts, and the best is kept.
+  starts:
+    - {frequency: 2.0}
+    - {frequency: 2.4}
   variables:
     frequency: {min: 0.5, max: 2.5}        # Hz
     amplitudes: {min: 0.0, max: 0.5}       # R_j [rad]

@@ -148,6 +148,10 @@ def test_unreachable_speed_fails_cleanly_with_exit_1(tmp_path, capsys):
     ({"objective": "min_energy_per_distance"}, ["min_speed"]),
     ({"objective": "max_sped"}, ["optimize.objective"]),
     ({"mean_pitch": 0.1}, ["exactly one"]),
+    ({"level_window": True}, ["level_window is for transient problems"]),
+    ({"starts": [{"frequncy": 2.0}]}, ["optimize.starts.0", "gait.frequncy: unknown key"]),
+    ({"starts": [{"frequency": -1.0}]}, ["optimize.starts.0", "gait.frequency"]),
+    ({"starts": [2.0]}, ["optimize.starts.0"]),
     ({"transcription": {"intervals": 2}}, ["optimize.transcription.intervals"]),
 ])
 def test_contradictory_or_bad_optimize_input_exits_2(tmp_path, capsys, change, words):
@@ -233,7 +237,10 @@ def test_compiled_derivatives_equal_casadis_automatic_ones(base):
 def test_transient_closed_form_rise_and_integrated_oscillators_agree():
     """From rest, the CPG's closed-form rise against its ODE integrated at the nodes, on the
     same RK4 grid: the optima agree to RK4's error on the oscillators (~1e-5 here)."""
-    opt = {"horizon": 1.5, "final_window": 0.5,
+    # one start, no level constraint: the comparison is of the two transcriptions (the shipped
+    # problem's extra starts and level window would triple the slow integrated solve, and
+    # let the two land on different local optima)
+    opt = {"horizon": 1.5, "final_window": 0.5, "level_window": False, "starts": [],
            "transcription": {"intervals": 48, "substeps": 1},
            "variables": {"phase_lags": {"fixed": True}, "fin_phase": {"fixed": True}},
            "solver": {"max_iter": 200}}
@@ -251,3 +258,14 @@ def test_shipped_transient_problem_is_verified(tmp_path):
     assert code == 0, summary["verification"]["failures"]
     comp = summary["comparison"]
     assert comp["optimised"]["forward_speed"] > comp["paper_gait"]["forward_speed"]
+    # level_window: Z(end) = Z(window start) holds at the NLP's nodes; the CVODES re-simulation
+    # (whose window figures these are) agrees with the nodes to the verified deviation, at most
+    # 1e-3 of each state's range (Z spans < 0.1 m here): |net vertical speed| over the 1 s
+    # window < 2 * 1e-3 * 0.1 m / 1 s. Without the constraint it climbs at 0.128 m/s.
+    assert abs(comp["optimised"]["vertical_speed"]) < 2e-4
+    # every start solved, and the one reported is the best of the successful ones
+    starts = summary["starts"]
+    assert len(starts) == 3 and sum(bool(s.get("chosen")) for s in starts) == 1
+    chosen = next(s for s in starts if s.get("chosen"))
+    assert chosen["objective"] == min(s["objective"] for s in starts if s["success"])
+    assert chosen["objective"] == summary["objective"]["value"]

@@ -30,6 +30,7 @@ class OptimizationResult:
     total_mass: float
     wall_time: float
     window_first: int                 # first node of the objective's window
+    starts: tuple[dict, ...] = ()     # every start: its gait override and its solve's outcome
 
     @property
     def solved(self) -> bool:
@@ -83,6 +84,7 @@ class OptimizationResult:
                        "joint_angle_rad": self.limits.joint_angle},
             "verification": ver.to_dict(),
             "comparison": self.comparison(),
+            "starts": list(self.starts),
         }
 
 
@@ -125,9 +127,13 @@ def limits_for(problem: Problem) -> Limits:
                   joint_angle=spec.joint_angle)
 
 
-def initial_guess(nlp: GaitNLP, x_rest: np.ndarray, settle_cycles: int) -> np.ndarray:
-    """Node states from a simulation of the reference gait (the problem's own)."""
-    model, K, p = nlp.model, nlp.K, nlp.p_ref
+def initial_guess(nlp: GaitNLP, x_rest: np.ndarray, settle_cycles: int,
+                  p: np.ndarray | None = None) -> np.ndarray:
+    """Node states from a simulation of a gait: the reference (the problem's own) unless the
+    model parameters ``p`` of another start are given; its CPG parameters are clipped into
+    the variables' bounds."""
+    model, K = nlp.model, nlp.K
+    p = nlp.p_ref if p is None else p
     theta = np.clip(nlp.theta_from_p(p), *[b[: nlp.tl.size] for b in nlp.bounds()])
     from .transcription import model_parameters
     p_guess = np.asarray(model_parameters(model, theta, p)).ravel()
@@ -149,6 +155,25 @@ def initial_guess(nlp: GaitNLP, x_rest: np.ndarray, settle_cycles: int) -> np.nd
         traj = sim.run(x_rest, p_guess, nlp.spec.horizon / K, K)
         X = traj[:-2]
     return nlp.pack(theta, X[: nlp.n_x])
+
+
+def start_parameters(problem: Problem, model: SwimmerModel) -> list[tuple[dict, np.ndarray]]:
+    """The model parameters of every start: the problem's gait, then each of
+    ``optimize.starts`` merged into it, validated as a problem (ProblemError naming the start
+    and the field)."""
+    import copy
+    from pathlib import Path
+
+    from ..problem import problem_from_dict
+
+    out = [({}, parameter_vector(problem, model))]
+    for i, override in enumerate(problem.spec.optimize.starts):
+        raw = copy.deepcopy(problem.raw)
+        raw["gait"] = {**(raw.get("gait") or {}), **copy.deepcopy(override)}
+        where = f"{problem.path}: optimize.starts.{i}"
+        variant = problem_from_dict(raw, where, Path(problem.path).parent)
+        out.append((dict(override), parameter_vector(variant, model)))
+    return out
 
 
 def build_nlp(problem: Problem) -> tuple[GaitNLP, np.ndarray]:
@@ -176,14 +201,27 @@ def run(problem: Problem, callback: Callable[[int, float, float], None] | None =
     if nu_ref <= 0:
         raise ProblemError(f"{problem.path}: gait.drive: the reference gait rests (drive below "
                            "cpg.drive_low): no initial guess to start the optimisation from")
+    starts = start_parameters(problem, model)          # bad starts: ProblemError, early
     say("simulating the reference gait")
     settle = spec.verification.settle_cycles or 20
     baseline = simulate_parameters(model, p_ref, x_rest, settle / nu_ref, samples_per_cycle=64,
                                    joint_names=names)
     w0 = initial_guess(nlp, x_rest, settle)
     guess_metrics = nlp.metrics(w0)
-    say("solving")
-    sol = nlp.solve(w0, callback)
+    solutions, records = [], []
+    for i, (override, p0) in enumerate(starts):
+        say("solving" if len(starts) == 1 else
+            f"solving from start {i + 1}/{len(starts)} ({_describe(override)})")
+        w = w0 if i == 0 else initial_guess(nlp, x_rest, settle, p0)
+        solutions.append(nlp.solve(w, callback, normalise_at=w0))
+        s = solutions[-1]
+        records.append({"start": override, "return_status": s.status, "success": s.success,
+                        "iterations": s.iterations, "solve_time_s": s.solve_time,
+                        "objective": s.objective, "speed": s.metrics.get("speed")})
+    ok = [i for i, s in enumerate(solutions) if s.success] or list(range(len(solutions)))
+    best = min(ok, key=lambda i: solutions[i].objective)
+    records[best]["chosen"] = True
+    sol = solutions[best]
     say("verifying by simulation")
     ver = verify(nlp, sol, x_rest, names)
     mass = problem.robot.head.mass + sum(b.mass for b in problem.robot.body)
@@ -192,4 +230,8 @@ def run(problem: Problem, callback: Callable[[int, float, float], None] | None =
     return OptimizationResult(problem=problem, solution=sol, verification=ver,
                               baseline=baseline, guess_metrics=guess_metrics, limits=limits,
                               total_mass=mass, wall_time=time.perf_counter() - t_start,
-                              window_first=nlp.window_first)
+                              window_first=nlp.window_first, starts=tuple(records))
+
+
+def _describe(override: dict) -> str:
+    return ", ".join(f"{k} = {v}" for k, v in override.items()) or "the problem's gait"

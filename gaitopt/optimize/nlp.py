@@ -168,6 +168,8 @@ class GaitNLP:
             first = K - max(1, int(round((spec.final_window or spec.horizon) / spec.horizon
                                          * K)))
             window = (K - first) * spec.horizon / K
+            if spec.level_window:
+                add(X[1, K] - X[1, first], 0, 0, "level_window")
         self.window_first = first
         add(E - ca.sum2(e_abs[first:]), 0, 0, "energy_integral")
         add(S - ca.sum2(m_sq[first:]), 0, 0, "moment_integral")
@@ -269,7 +271,10 @@ class GaitNLP:
             mode = "compiled" if small and compiler() is not None else "automatic"
         return mode
 
-    def solve(self, w0: np.ndarray, callback: IterationCallback | None = None) -> NLPSolution:
+    def solve(self, w0: np.ndarray, callback: IterationCallback | None = None,
+              normalise_at: np.ndarray | None = None) -> NLPSolution:
+        """Solve from w0. A weighted objective is normalised by its terms' values at
+        ``normalise_at`` (default: w0), so that solves from several starts share one scale."""
         t0 = time.perf_counter()
         sv = self.spec.solver
         opts = {"ipopt.max_iter": sv.max_iter, "ipopt.tol": sv.tol,
@@ -279,7 +284,7 @@ class GaitNLP:
         if callback is not None:
             cb = _Progress(self.w.numel(), self.g.numel(), self.lbg, self.ubg, callback)
             opts["iteration_callback"] = cb
-        f = self.objective(w0)
+        f = self.objective(w0 if normalise_at is None else normalise_at)
         if self.derivatives_mode() == "compiled":
             from .derivatives import nlp_derivatives
             opts.update(nlp_derivatives(self, f))

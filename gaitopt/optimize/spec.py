@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
@@ -104,6 +104,12 @@ class OptimizeSpec(_Frozen):
     horizon: float | None = Field(None, gt=0, description="transient: horizon [s]")
     final_window: float | None = Field(None, gt=0, description="transient: objective window "
                                        "at the end of the horizon [s]")
+    level_window: bool = Field(False, description="transient: no net Z over the objective "
+                               "window (the robot may not climb or sink while it is measured)")
+    starts: list[dict[str, Any]] = Field(
+        default_factory=list, description="further initial guesses, each a mapping merged "
+        "into the problem's gait (e.g. {frequency: 2.4}); the NLP is solved from the gait and "
+        "from each of them, and the best successful solution is verified and reported")
     variables: Variables = Variables()
     limits: Limits = Limits()
     transcription: Transcription = Transcription()
@@ -123,6 +129,9 @@ class OptimizeSpec(_Frozen):
         if self.kind == "periodic" and self.level == (self.mean_pitch is not None):
             raise ValueError("pin the pitch of a periodic gait by exactly one of 'level: true' "
                              "and 'mean_pitch' (set level: false to pin the mean pitch)")
+        if self.level_window and self.kind != "transient":
+            raise ValueError("level_window is for transient problems (a periodic gait pins its "
+                             "pitch by 'level' or 'mean_pitch')")
         if self.kind == "transient":
             if self.horizon is None:
                 raise ValueError("a transient problem needs 'horizon' [s]")

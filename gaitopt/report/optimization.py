@@ -171,8 +171,21 @@ def report_markdown(summary: dict, problem_name: str, race: bool = False) -> str
     for name, values in summary["parameters"].items():
         shown = ", ".join(f"{v:.4g}" for v in values)
         lines.append(f"| {name} | {shown} | {units.get(name, '')} |")
-    lines += ["", f"Active constraints: {', '.join(summary['active_constraints']) or 'none'}.",
-              "", "## Verification", "",
+    lines += ["", f"Active constraints: {', '.join(summary['active_constraints']) or 'none'}."]
+    starts = summary.get("starts") or []
+    if len(starts) > 1:
+        lines += ["", "## Starts", "",
+                  "The NLP was solved from the problem's gait and from each start of "
+                  "`optimize.starts` (merged into the gait); the best successful solution is "
+                  "the one verified and reported above.", "",
+                  "| start | IPOPT | iterations | solve [s] | objective | speed [m/s] | |",
+                  "|---|---|---|---|---|---|---|"]
+        for s in starts:
+            label = ", ".join(f"{k} = {v}" for k, v in s["start"].items()) or "the gait"
+            lines.append(f"| {label} | {s['return_status']} | {s['iterations']} | "
+                         f"{s['solve_time_s']:.2f} | {_fmt(s['objective'])} | "
+                         f"{_fmt(s['speed'])} | {'**chosen**' if s.get('chosen') else ''} |")
+    lines += ["", "## Verification", "",
               "The optimum re-simulated with CVODES (full CPG ODE, not the NLP's RK4) on a grid "
               f"finer than the shooting grid. Verified: **{ver['verified']}**.", "",
               "| check | value | tolerance |", "|---|---|---|"]
