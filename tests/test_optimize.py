@@ -269,3 +269,16 @@ def test_shipped_transient_problem_is_verified(tmp_path):
     chosen = next(s for s in starts if s.get("chosen"))
     assert chosen["objective"] == min(s["objective"] for s in starts if s["success"])
     assert chosen["objective"] == summary["objective"]["value"]
+
+
+def test_periodic_max_speed_does_not_depend_on_its_start():
+    """Solved from the gait (1.65 Hz) and from 0.6 Hz, the periodic max-speed NLP reaches the
+    same optimum. Tolerance 2e-3 relative: the spread of local optima measured between
+    transcriptions of the same problem (0.15 %); a different basin would differ by far more
+    (the transient problem's starts differ by 27 %)."""
+    result = run(make_problem("max_speed.yaml", optimize={"starts": [{"frequency": 0.6}]}))
+    starts = result.starts
+    assert [s["start"] for s in starts] == [{}, {"frequency": 0.6}]
+    assert all(s["success"] for s in starts)
+    assert starts[1]["objective"] == pytest.approx(starts[0]["objective"], rel=2e-3)
+    assert result.verified
