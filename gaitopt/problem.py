@@ -320,6 +320,7 @@ class Problem(Frozen):
     spec: ProblemSpec
     robot: Robot
     raw: dict[str, Any]
+    base_dir: str = "."      # the folder the robot path is relative to (for variants)
 
     @property
     def gait(self) -> Gait:
@@ -482,7 +483,8 @@ def problem_from_dict(raw: dict[str, Any], where: str, base_dir: Path) -> Proble
     _check_gait(spec, robot, where)
     _check_mode(spec, robot, where, robot_path)
     name = spec.name or Path(where).stem
-    return Problem(name=name, path=where, spec=spec, robot=robot, raw=copy.deepcopy(raw))
+    return Problem(name=name, path=where, spec=spec, robot=robot, raw=copy.deepcopy(raw),
+                   base_dir=str(base_dir))
 
 
 def load_problem(path: str | Path) -> Problem:

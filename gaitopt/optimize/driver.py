@@ -171,7 +171,7 @@ def start_parameters(problem: Problem, model: SwimmerModel) -> list[tuple[dict, 
         raw = copy.deepcopy(problem.raw)
         raw["gait"] = {**(raw.get("gait") or {}), **copy.deepcopy(override)}
         where = f"{problem.path}: optimize.starts.{i}"
-        variant = problem_from_dict(raw, where, Path(problem.path).parent)
+        variant = problem_from_dict(raw, where, Path(problem.base_dir))
         out.append((dict(override), parameter_vector(variant, model)))
     return out
 
