@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Callable
 
 import numpy as np
@@ -12,7 +14,7 @@ import numpy as np
 from .. import __version__
 from ..model.dynamics import SwimmerModel, build_model
 from ..model.parameters import Topology
-from ..problem import Problem, ProblemError
+from ..problem import Problem, ProblemError, problem_from_dict
 from ..simulate import (SimulationResult, Simulator, initial_state, parameter_vector,
                         rotate_states, simulate_parameters)
 from .nlp import GaitNLP, Limits, NLPSolution
@@ -161,11 +163,6 @@ def start_parameters(problem: Problem, model: SwimmerModel) -> list[tuple[dict, 
     """The model parameters of every start: the problem's gait, then each of
     ``optimize.starts`` merged into it, validated as a problem (ProblemError naming the start
     and the field)."""
-    import copy
-    from pathlib import Path
-
-    from ..problem import problem_from_dict
-
     out = [({}, parameter_vector(problem, model))]
     for i, override in enumerate(problem.spec.optimize.starts):
         raw = copy.deepcopy(problem.raw)
