@@ -60,7 +60,9 @@ def progress_bar(description: str, enabled: bool = True) -> Iterator[Callable[[f
                   TextColumn("{task.completed:.1f}/{task.total:.1f} s simulated"),
                   TimeElapsedColumn(), transient=True,
                   console=_stderr_console()) as bar:
-        task = bar.add_task(description, total=None)
+        # the total is known at the first update; 0 until then (None cannot be formatted,
+        # and the display draws its first frame at once)
+        task = bar.add_task(description, total=0.0)
 
         def update(done: float, total: float) -> None:
             bar.update(task, completed=done, total=total)

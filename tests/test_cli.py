@@ -57,3 +57,29 @@ def test_rerun_replaces_the_previous_result(tmp_path):
     assert main(["simulate", str(problem), "--out", str(out), "--quiet"]) == 0
     assert not (out / "stale.txt").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+
+
+@pytest.mark.parametrize("force_terminal", [False, True], ids=["piped", "terminal"])
+def test_progress_displays_render_without_error(force_terminal, tmp_path, capsys, monkeypatch):
+    """Without --quiet the jobs draw rich progress displays on stderr; they must render from
+    their first frame (before any progress is known) to the last, piped or on a terminal."""
+    import gaitopt.cli as cli
+    from rich.console import Console
+
+    monkeypatch.setattr(cli, "_stderr_console",
+                        lambda: Console(stderr=True, force_terminal=force_terminal, width=100))
+    raw = yaml.safe_load((PROBLEMS / "paper_fig5.yaml").read_text())
+    raw["robot"] = str(PROBLEMS / raw["robot"])
+    raw["simulation"]["duration"] = 2.0
+    raw["simulation"]["average_cycles"] = 1
+    path = tmp_path / "short.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    assert main(["simulate", str(path), "--out", str(tmp_path / "sim")]) == 0
+    raw["sweep"] = {"gait.angle_of_attack": [0.0, 0.1]}
+    path.write_text(yaml.safe_dump(raw))
+    assert main(["sweep", str(path), "--out", str(tmp_path / "sweep"), "--jobs", "1"]) == 0
+    opt = yaml.safe_load((PROBLEMS / "max_speed.yaml").read_text())   # compiled by others
+    opt["robot"] = str(PROBLEMS / opt["robot"])
+    path.write_text(yaml.safe_dump(opt))
+    assert main(["optimize", str(path), "--out", str(tmp_path / "opt")]) == 0
+    assert "Traceback" not in capsys.readouterr().err
