@@ -138,7 +138,11 @@ def cmd_animate(args: argparse.Namespace) -> int:
         return EXIT_BAD_INPUT
     finally:
         Path(scratch).unlink(missing_ok=True)
-    print(f"{folder}: animation of {motion.time[-1] - motion.time[0]:.2f} s -> {out}")
+    span = motion.time[-1] - motion.time[0]
+    if args.max_seconds is not None:
+        span = min(span, args.max_seconds)
+    print(f"{folder}: animation of {span:.2f} s of motion"
+          + (f" at {args.speedup:g}x" if args.speedup != 1 else "") + f" -> {out}")
     return EXIT_OK
 
 
