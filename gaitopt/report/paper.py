@@ -330,6 +330,9 @@ def unspecified(config: ReportConfig) -> list[str]:
         f"**Averages**: forward speed = ΔX/Δt over the last {p5.simulation.average_cycles} "
         f"whole cycles of a run from rest ({p5.simulation.duration:g} s for Fig. 5); the "
         "paper does not say how it averages.",
+        f"**Fig. 6's cases**: the paper gives neither its angles of attack nor its unequal "
+        f"drives; `{config.fig6}` spans both controls (see the Fig. 6 section), and the "
+        "comparison of the two is read for the strongest case of each.",
     ]
 
 
