@@ -388,6 +388,18 @@ def cmd_report(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _problem_job(sub, name: str, summary: str, section: str | None,
+                 func: Callable[[argparse.Namespace], int]) -> argparse.ArgumentParser:
+    """A subcommand on one problem file: its positional problem, --out and --quiet."""
+    job = sub.add_parser(name, help=summary)
+    job.add_argument("problem", help="problem YAML file" + (
+        f" with {'an' if section[0] in 'aeiou' else 'a'} {section}: section" if section else ""))
+    job.add_argument("--out", help="output folder (default: results/<problem name>)")
+    job.add_argument("--quiet", action="store_true", help="no progress display")
+    job.set_defaults(func=func)
+    return job
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="gaitopt", description="Simulate and optimise the gaits of CPG-driven swimming "
@@ -395,15 +407,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"gaitopt {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    sim = sub.add_parser("simulate", help="simulate a problem file forward in time")
-    sim.add_argument("problem", help="problem YAML file")
-    sim.add_argument("--out", help="output folder (default: results/<problem name>)")
-    sim.add_argument("--quiet", action="store_true", help="no progress bar")
-    sim.set_defaults(func=cmd_simulate)
+    _problem_job(sub, "simulate", "simulate a problem file forward in time", None, cmd_simulate)
 
     ani = sub.add_parser("animate", help="animate a result folder of `gaitopt simulate` or "
                                             "`gaitopt optimize`")
-    ani.add_argument("result_dir", help="folder written by `gaitopt simulate`")
+    ani.add_argument("result_dir", help="folder written by `gaitopt simulate` or `optimize`")
     ani.add_argument("--out", help="output file, .gif or .mp4 (needs ffmpeg); "
                                    "default: RESULT_DIR/animation.gif")
     ani.add_argument("--fps", type=_positive, default=25.0, help="frames per second (25)")
@@ -413,30 +421,19 @@ def build_parser() -> argparse.ArgumentParser:
                      help="animate only this much simulated time from the start [s]")
     ani.set_defaults(func=cmd_animate)
 
-    opt = sub.add_parser("optimize", help="optimise a gait (IPOPT) and verify it by simulation")
-    opt.add_argument("problem", help="problem YAML file with an optimize: section")
-    opt.add_argument("--out", help="output folder (default: results/<problem name>)")
-    opt.add_argument("--quiet", action="store_true", help="no progress display")
-    opt.set_defaults(func=cmd_optimize)
-
-    swp = sub.add_parser("sweep", help="simulate a grid of cases of a sweep problem file")
-    swp.add_argument("problem", help="problem YAML file with a sweep: section")
-    swp.add_argument("--out", help="output folder (default: results/<problem name>)")
+    _problem_job(sub, "optimize", "optimise a gait (IPOPT) and verify it by simulation",
+                 "optimize", cmd_optimize)
+    swp = _problem_job(sub, "sweep", "simulate a grid of cases of a sweep problem file",
+                       "sweep", cmd_sweep)
     swp.add_argument("--jobs", type=_positive_int, default=None,
                      help="worker processes (default: the CPUs available, at most one per "
                           "case)")
-    swp.add_argument("--quiet", action="store_true", help="no progress bar")
-    swp.set_defaults(func=cmd_sweep)
-
-    cal = sub.add_parser("calibrate", help="fit uncertain parameters to target figures "
-                                           "(IPOPT through the dynamics), verify by simulation")
-    cal.add_argument("problem", help="problem YAML file with a calibrate: section")
-    cal.add_argument("--out", help="output folder (default: results/<problem name>)")
+    cal = _problem_job(sub, "calibrate", "fit uncertain parameters to target figures (IPOPT "
+                       "through the dynamics), verify by simulation", "calibrate",
+                       cmd_calibrate)
     cal.add_argument("--write-robot", metavar="PATH",
                      help="also write the robot file with the fitted values, marked as "
                           "fitted (every fitted parameter must be a robot parameter)")
-    cal.add_argument("--quiet", action="store_true", help="no progress display")
-    cal.set_defaults(func=cmd_calibrate)
 
     rep = sub.add_parser("report", help="regenerate the reproduction report of the paper "
                                         "(Figs. 5-8 and the calibration)")

@@ -1,4 +1,5 @@
-"""Shared helpers: problems derived from the shipped ones by deep-merged overrides."""
+"""Shared helpers: problems derived from the shipped ones by deep-merged overrides, and the
+CLI's one-line error."""
 
 from __future__ import annotations
 
@@ -37,3 +38,11 @@ def make_problem(base: str = "paper_fig5.yaml", **overrides):
 @pytest.fixture
 def problem_factory():
     return make_problem
+
+
+def error_line(capsys) -> str:
+    """The CLI's error output, which must be exactly one ``gaitopt: error:`` line."""
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert err[0].startswith("gaitopt: error: ")
+    return err[0]

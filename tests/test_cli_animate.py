@@ -12,7 +12,7 @@ from PIL import Image
 from gaitopt.cli import main
 from gaitopt.report.animation import MOTION_FILE, load_motion
 
-from .conftest import PROBLEMS
+from .conftest import PROBLEMS, error_line
 
 DURATION = 1.0       # s: > 1.5 cycles at 1.65 Hz, enough for the body to move visibly
 
@@ -30,13 +30,6 @@ def result_dir(tmp_path_factory):
     out = tmp / "result"
     assert main(["simulate", str(problem), "--out", str(out), "--quiet"]) == 0
     return out
-
-
-def _error_line(capsys) -> str:
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1, err
-    assert err[0].startswith("gaitopt: error: ")
-    return err[0]
 
 
 def test_simulate_saves_the_drawing_data(result_dir):
@@ -109,7 +102,7 @@ def test_not_a_result_folder_is_one_line_exit_2(setup, expect, result_dir, tmp_p
         np.savez(folder / MOTION_FILE, **arrays)
     before = sorted(tmp_path.rglob("*"))
     assert main(["animate", str(folder)]) == 2
-    line = _error_line(capsys)
+    line = error_line(capsys)
     assert str(folder) in line and expect in line
     assert sorted(tmp_path.rglob("*")) == before          # nothing written
 
@@ -121,7 +114,7 @@ def test_unwritable_formats_are_one_line_exit_2(name, expect, result_dir, tmp_pa
     monkeypatch.setattr("shutil.which", lambda program: None)     # no ffmpeg
     out = tmp_path / name
     assert main(["animate", str(result_dir), "--out", str(out)]) == 2
-    line = _error_line(capsys)
+    line = error_line(capsys)
     assert expect in line and str(out) in line
     assert list(tmp_path.iterdir()) == []
 

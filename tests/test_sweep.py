@@ -20,7 +20,7 @@ from gaitopt.simulate import SimulationError, simulate
 from gaitopt.sweep import (METRICS, case_metrics, load_sweep, parse_axes, run_case, run_sweep,
                            set_path, sweep_from_dict)
 
-from .conftest import PROBLEMS
+from .conftest import PROBLEMS, error_line
 
 SWEEP_PROBLEMS = sorted(p for p in PROBLEMS.glob("*.yaml")
                         if "sweep" in (yaml.safe_load(p.read_text()) or {}))
@@ -38,13 +38,6 @@ def write_sweep(tmp_path: Path, grid, simulation: dict | None = None,
     path = tmp_path / f"{name}.yaml"
     path.write_text(yaml.safe_dump(raw, sort_keys=False))
     return path
-
-
-def error_line(capsys) -> str:
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1, err
-    assert err[0].startswith("gaitopt: error: ")
-    return err[0]
 
 
 def read_csv(path: Path) -> list[dict[str, str]]:

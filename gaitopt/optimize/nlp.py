@@ -190,12 +190,14 @@ class GaitNLP:
         self.w, self.Y = w, Y
         self.g_of = ca.Function("g_of", [w, Y], [ca.vertcat(*g)])
         self.Y_of = self.node.map(K)(self.Z, self.C)
+        self.Y_fun = ca.Function("Y", [w], [self.Y_of])
         self.g = self.g_of(w, self.Y_of)
         self.metrics_fun = ca.Function("metrics", [w], [ca.Function(
             "m", [w, Y], [ca.vertcat(*metrics.values())])(w, self.Y_of)])
         self.metric_names = list(metrics)
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
         self.g_names = names
+        self._solvers: dict[tuple, tuple[ca.Function, _Progress | None]] = {}
         self.build_time = time.perf_counter() - t0
 
     def _needs_peak(self) -> bool:
@@ -235,7 +237,7 @@ class GaitNLP:
         """w from theta and node states; the integrals and the epigraph from their values."""
         w = self.wl.pack({"theta": theta, "X": states.ravel(order="F"), "E": 0.0, "S": 0.0,
                           "peak": [1.0] * int(self.has_peak), "lifted": np.tile(theta, self.K)})
-        Y = np.asarray(ca.Function("Y", [self.w], [self.Y_of])(w))
+        Y = np.asarray(self.Y_fun(w))
         nx, first = self.n_x, self.window_first
         w[self.wl.slice("E")] = np.sum(Y[nx, first:])
         w[self.wl.slice("S")] = np.sum(Y[nx + 1, first:])
@@ -276,20 +278,7 @@ class GaitNLP:
         """Solve from w0. A weighted objective is normalised by its terms' values at
         ``normalise_at`` (default: w0), so that solves from several starts share one scale."""
         t0 = time.perf_counter()
-        sv = self.spec.solver
-        opts = {"ipopt.max_iter": sv.max_iter, "ipopt.tol": sv.tol,
-                "ipopt.print_level": sv.print_level, "print_time": False,
-                "ipopt.hessian_approximation": sv.hessian,
-                "ipopt.sb": "yes"}
-        if callback is not None:
-            cb = _Progress(self.w.numel(), self.g.numel(), self.lbg, self.ubg, callback)
-            opts["iteration_callback"] = cb
-        f = self.objective(w0 if normalise_at is None else normalise_at)
-        if self.derivatives_mode() == "compiled":
-            from .derivatives import nlp_derivatives
-            opts.update(nlp_derivatives(self, f))
-        nlp = {"x": self.w, "f": f, "g": self.g}
-        solver = ca.nlpsol("gait", "ipopt", nlp, opts)
+        solver = self._solver(w0 if normalise_at is None else normalise_at, callback)
         build = self.build_time + time.perf_counter() - t0
         lo, hi = self.bounds()
         w0 = np.clip(w0, lo, hi)
@@ -310,6 +299,33 @@ class GaitNLP:
             success=bool(stats.get("success")), iterations=int(stats.get("iter_count", -1)),
             solve_time=solve_time, build_time=build,
             active=self._active(w, g, lo, hi))
+
+    def _solver(self, w_ref: np.ndarray, callback: IterationCallback | None) -> ca.Function:
+        """The IPOPT solver, built once per objective scale (a weighted objective's terms at
+        w_ref) and callback, and reused by later solves (e.g. from further starts)."""
+        weighted = isinstance(self.spec.objective, Weighted)
+        key = (tuple(self.metrics(w_ref).values()) if weighted else (), callback)
+        if key in self._solvers:
+            solver, progress = self._solvers[key]
+            if progress is not None:
+                progress.it = 0
+            return solver
+        sv = self.spec.solver
+        opts = {"ipopt.max_iter": sv.max_iter, "ipopt.tol": sv.tol,
+                "ipopt.print_level": sv.print_level, "print_time": False,
+                "ipopt.hessian_approximation": sv.hessian,
+                "ipopt.sb": "yes"}
+        progress = None
+        if callback is not None:
+            progress = _Progress(self.w.numel(), self.g.numel(), self.lbg, self.ubg, callback)
+            opts["iteration_callback"] = progress
+        f = self.objective(w_ref)
+        if self.derivatives_mode() == "compiled":
+            from .derivatives import nlp_derivatives
+            opts.update(nlp_derivatives(self, f))
+        solver = ca.nlpsol("gait", "ipopt", {"x": self.w, "f": f, "g": self.g}, opts)
+        self._solvers[key] = (solver, progress)
+        return solver
 
     def _active(self, w, g, lo, hi, tol: float = 1e-6) -> list[str]:
         found = set()

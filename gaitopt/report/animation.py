@@ -230,6 +230,12 @@ def _writer(path: Path, fps: float) -> AbstractMovieWriter:
                      "(valid: .gif, .mp4 with ffmpeg)")
 
 
+def _body_length(points: np.ndarray, layout: _Layout) -> float:
+    """Head tip to tail tip along the chain in the first frame [m]."""
+    chain = points[:, : 2 + layout.n_body, 0]
+    return float(np.sum(np.hypot(*np.diff(chain, axis=1))))
+
+
 def _view(points: np.ndarray, layout: _Layout) -> tuple[np.ndarray, float, tuple]:
     """Left x-limit per frame, the view width and the fixed z-limits.
 
@@ -239,9 +245,7 @@ def _view(points: np.ndarray, layout: _Layout) -> tuple[np.ndarray, float, tuple
     layout : _Layout
     """
     x, z = points
-    chain = points[:, : 2 + layout.n_body, 0]          # head tip to tail tip
-    length = float(np.sum(np.hypot(*np.diff(chain, axis=1))))
-    width = VIEW_LENGTHS * length
+    width = VIEW_LENGTHS * _body_length(points, layout)
     margin = 0.1 * width
     lo, hi = x.min() - margin, x.max() + margin
     if hi - lo <= width:                       # everything fits: a still view
@@ -267,11 +271,10 @@ def _figure(width: float, height: float) -> Figure:
 
 
 def _robot(ax: Axes, layout: _Layout, color: str = "C0", fin_color: str = "C1",
-           label: str | None = None, path_label: str | None = "path of J1",
-           fin_label: str | None = "fins") -> _Artists:
+           path_color: str = "0.5", label: str | None = None,
+           path_label: str | None = "path of J1", fin_label: str | None = "fins") -> _Artists:
     """One robot's artists (empty until updated) in the axes."""
-    path, = ax.plot([], [], ls="--", lw=1.0, color=color if label else "0.5", alpha=0.7,
-                    label=path_label)
+    path, = ax.plot([], [], ls="--", lw=1.0, color=path_color, alpha=0.7, label=path_label)
     body, = ax.plot([], [], "-o", lw=3.0, ms=3.5, color=color, solid_capstyle="round",
                     label=label)
     head, = ax.plot([], [], "-", lw=7.0, color=color, solid_capstyle="round")
@@ -403,20 +406,14 @@ def animate_race(entries: Sequence[tuple[str, SimulationResult | Motion]], path:
     layout = layouts.pop()
     end = min(float(r.time[-1] - r.time[0]) for _, r in entries)
     if max_seconds is not None:
-        if max_seconds <= 0:
-            raise ValueError(f"max_seconds must be positive (got {max_seconds})")
-        end = min(end, max_seconds)
-    if fps <= 0 or speedup <= 0:
-        raise ValueError(f"fps and speedup must be positive (got {fps}, {speedup})")
-    frames = np.arange(int(np.floor(end * fps / speedup + 1e-9)) + 1) * speedup / fps
-    lanes = []
-    for _, r in entries:
-        t = r.time - r.time[0]
-        index = np.rint(np.interp(frames, t, np.arange(t.size))).astype(int)
-        pts = r.points[:, :, index] - r.points[:, 1:2, :1]     # relative to J1 at the start
-        lanes.append(pts)
-    chain = lanes[0][:, : 2 + layout.n_body, 0]
-    length = float(np.sum(np.hypot(*np.diff(chain, axis=1))))
+        end = min(end, max_seconds)            # frame_indices refuses a non-positive one
+    indices = [frame_indices(r.time, fps, speedup, end) for _, r in entries]
+    n_frames = min(i.size for i in indices)    # equal, but for rounding at the very end
+    frames = np.arange(n_frames) * speedup / fps
+    # each lane relative to its own J1 at the start
+    lanes = [r.points[:, :, i[:n_frames]] - r.points[:, 1:2, :1]
+             for (_, r), i in zip(entries, indices)]
+    length = _body_length(lanes[0], layout)
     spread = max(float(np.ptp(p[1])) for p in lanes)
     gap = max(0.6 * length, spread + 0.3 * length)
     for i, pts in enumerate(lanes):
@@ -431,8 +428,8 @@ def animate_race(entries: Sequence[tuple[str, SimulationResult | Motion]], path:
     _axes_labels(ax, mode)
     ax.set_xlim(*xlim)
     ax.set_ylim(*zlim)
-    arts = [_robot(ax, layout, color=f"C{2 * i}", fin_color=f"C{2 * i + 1}", label=label,
-                   path_label=None, fin_label=None)
+    arts = [_robot(ax, layout, color=f"C{2 * i}", fin_color=f"C{2 * i + 1}",
+                   path_color=f"C{2 * i}", label=label, path_label=None, fin_label=None)
             for i, (label, _) in enumerate(entries)]
     for art in arts[1:]:
         art.clock.set_visible(False)
