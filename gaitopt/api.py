@@ -40,6 +40,7 @@ from . import sweep as sweeps
 from .calibrate import CALIBRATE_KEY, Calibration, CalibrationResult, calibration_from_dict
 from .optimize import driver
 from .optimize.driver import OptimizationResult
+from .optimize.warm_start import SOLUTION_FILE, save_solution
 from .output import Outputs, named_target, read_manifest
 from .reader import ProblemError, read_input
 from .spec import SWEEP_KEY, Problem, RobotCache, Sweep, problem_from_dict, sweep_from_dict
@@ -301,6 +302,8 @@ class OptimizationRun(SimulationRun):
         result: OptimizationResult = self.details
         (folder / "summary.json").write_text(dumps(self.summary) + "\n")
         result.verification.orbit.save_csv(folder / "trajectory.csv")
+        if result.nlp_shape:          # the solution and multipliers: a warm start's, later
+            save_solution(folder / SOLUTION_FILE, result.solution, result.nlp_shape)
         optimization.write_figures(result, folder)
         animation.save_motion(result.verification.orbit, folder / animation.MOTION_FILE,
                               mode=result.problem.spec.mode)

@@ -11,6 +11,7 @@ import pydoc
 import shutil
 import subprocess
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -249,11 +250,77 @@ def test_warm_start_starts_at_the_earlier_optimum(tmp_path):
     summary = json.loads((earlier / "summary.json").read_text())
     assert warm.body_nodes.shape == (6, problem.spec.optimize.transcription.intervals + 1)
     nlp, _ = build_nlp(problem)
-    w0 = warm_guess(nlp, warm, problem.path, states_of=lambda p: pytest.fail("closed form"))
-    theta, _ = nlp.unpack(w0)
+    guess = warm_guess(nlp, warm, problem.path, states_of=lambda p: pytest.fail("closed form"))
+    # the committed folder predates solution.npz: it still loads, as a primal start, and says so
+    assert warm.solution is None and guess.multipliers is None
+    assert "no solution.npz" in guess.note
+    theta, _ = nlp.unpack(guess.w)
     np.testing.assert_allclose(theta, nlp.tl.pack(summary["parameters"]), rtol=0, atol=0)
-    speed = nlp.metrics(w0)["speed"]
+    speed = nlp.metrics(guess.w)["speed"]
     assert math.isclose(speed, summary["nlp_metrics"]["speed"], rel_tol=1e-2)
+
+
+def test_a_saved_optimum_keeps_its_multipliers_for_a_warm_start(tmp_path):
+    """An optimize result folder holds the NLP's solution and IPOPT's multipliers
+    (solution.npz): read back they are the arrays solved, bit for bit (npz stores float64);
+    an NLP of the same shape starts from them and needs fewer iterations than from the
+    point alone (measured on this problem: 7 against 33); one of another shape (a
+    ``min_speed`` constraint added) falls back to the primal start and says so in the
+    summary; a damaged file is no multipliers, not an error.
+
+    (The multipliers are those of the refined solution, solved with its limits backed off
+    by ~0.5 %: the re-solve of the unrefined NLP moves that far, hence 7 iterations, not 1.)"""
+    from gaitopt.optimize.driver import build_nlp
+    from gaitopt.optimize.warm_start import (SOLUTION_FILE, load_solution, read_warm_start,
+                                             warm_guess)
+
+    run = gaitopt.optimize(gaitopt.load(warm_problem(tmp_path / "p", None)))
+    run.save(tmp_path / "first")
+    sol = run.details.solution
+    guess_path = os.path.relpath(tmp_path / "first", tmp_path / "w")
+    problem = gaitopt.load(warm_problem(tmp_path / "w", guess_path))
+    warm = read_warm_start(problem)
+    assert warm.solution is not None and warm.missing == ""
+    for saved, solved in ((warm.solution.w, sol.w),
+                          (warm.solution.multipliers.lam_g, sol.multipliers.lam_g),
+                          (warm.solution.multipliers.lam_x, sol.multipliers.lam_x)):
+        np.testing.assert_array_equal(saved, solved)
+    nlp, _ = build_nlp(problem)
+    guess = warm_guess(nlp, warm, problem.path, states_of=lambda p: pytest.fail("closed form"))
+    assert guess.multipliers is warm.solution.multipliers
+    assert "multipliers" in guess.note and "alone" not in guess.note
+    primal = warm_guess(nlp, replace(warm, solution=None), problem.path,
+                        states_of=lambda p: pytest.fail("closed form"))
+    with_duals = nlp.solve(guess.w, multipliers=guess.multipliers)
+    alone = nlp.solve(primal.w)
+    assert with_duals.success and alone.success
+    assert with_duals.iterations < alone.iterations
+    # from its multipliers the re-solve returns to the first solve's optimum (IPOPT's tol
+    # 1e-8, scaled: measured 2.6e-8 apart; 1e-6 relative bounds it). (From the orbit's
+    # point alone it stopped at a nearby optimum 1e-5 slower: not compared.)
+    assert with_duals.objective == pytest.approx(run.summary["starts"][0]["objective"],
+                                                 rel=1e-6)
+
+    other = gaitopt.load(warm_problem(tmp_path / "m", os.path.relpath(
+        tmp_path / "first", tmp_path / "m"), min_speed=0.3))
+    other_nlp, _ = build_nlp(other)
+    fallback = warm_guess(other_nlp, read_warm_start(other), other.path,
+                          states_of=lambda p: pytest.fail("closed form"))
+    assert fallback.multipliers is None
+    assert "multipliers not used" in fallback.note and "min_speed" in fallback.note
+    resolved = gaitopt.optimize(other)
+    first_start = resolved.summary["starts"][0]
+    assert first_start["start"] == {"initial_guess": os.path.relpath(tmp_path / "first",
+                                                                     tmp_path / "m")}
+    assert "multipliers not used" in first_start["warm_start"]
+    assert resolved.verified
+
+    damaged = tmp_path / "first" / SOLUTION_FILE
+    damaged.write_bytes(damaged.read_bytes()[:100])
+    with pytest.raises(ValueError, match="not a readable solution file"):
+        load_solution(damaged)
+    warm = read_warm_start(problem)
+    assert warm.solution is None and "unreadable" in warm.missing
 
 
 @pytest.mark.parametrize("case", ["missing", "simulate result", "other intervals",

@@ -6,8 +6,8 @@ import contextlib
 import copy
 import math
 import time
-from dataclasses import dataclass, replace
-from typing import Callable
+from dataclasses import dataclass, field, replace
+from typing import Any, Callable
 
 import numpy as np
 
@@ -25,7 +25,7 @@ from ..spec.optimize import SampledStarts
 from .transcription import model_parameters
 from .startup import Startup, start_within_limits
 from .verify import Verification, verify
-from .warm_start import WarmStart, read_warm_start, warm_guess
+from .warm_start import WarmStart, nlp_shape, read_warm_start, warm_guess
 
 # the comparison's figures of merit: key -> metric (gaitopt.metrics)
 COMPARISON = {"forward_speed": "speed", "vertical_speed": "vertical_speed",
@@ -54,6 +54,7 @@ class OptimizationResult:
     startup: Startup | None = None    # startup: within_limits: the rise chosen
     limit_models: tuple[dict, ...] = ()   # compare_limits: the optimum under each setting
     compile_time: float = 0.0         # loading or compiling the stage derivatives [s]
+    nlp_shape: dict[str, Any] = field(default_factory=dict)   # whose multipliers fit (warm_start)
 
     @property
     def solved(self) -> bool:
@@ -342,13 +343,13 @@ def run(problem: Problem, callback: Callable[[int, float, float], None] | None =
         baseline = simulate_parameters(model, p_ref, x_rest, settle / nu_ref,
                                        samples_per_cycle=64, joint_names=names)
         w0 = initial_guess(nlp, x_rest, settle)    # (a weighted objective's scale: kept)
+        w_first, duals, note = w0, None, None
         if warm is not None:
             starts[0] = ({"initial_guess": warm.source or spec.initial_guess}, starts[0][1])
-            w_first = warm_guess(nlp, warm, problem.path,
-                                 lambda p: nlp.unpack(initial_guess(nlp, x_rest, settle, p,
-                                                                  feasible=False))[1])
-        else:
-            w_first = w0
+            first = warm_guess(nlp, warm, problem.path,
+                               lambda p: nlp.unpack(initial_guess(nlp, x_rest, settle, p,
+                                                                feasible=False))[1])
+            w_first, duals, note = first.w, first.multipliers, first.note
         guess_metrics = nlp.metrics(w_first)
         if compiling:
             say(new_shape)
@@ -357,11 +358,20 @@ def run(problem: Problem, callback: Callable[[int, float, float], None] | None =
         say("solving" if len(starts) == 1 else
             f"solving from start {i + 1}/{len(starts)} ({_describe(override)})")
         w = w_first if i == 0 else initial_guess(nlp, x_rest, settle, p0)
-        solutions.append(nlp.solve(w, callback, normalise_at=w0))
+        attempts = [nlp.solve(w, callback, normalise_at=w0,
+                              multipliers=duals if i == 0 else None)]
+        if i == 0 and duals is not None and not attempts[0].success:
+            attempts.append(nlp.solve(w, callback, normalise_at=w0))  # from the point alone
+        solutions.append(attempts[-1])
         s = solutions[-1]
         records.append({"start": override, "return_status": s.status, "success": s.success,
-                        "iterations": s.iterations, "solve_time_s": s.solve_time,
-                        "objective": s.objective, "speed": s.metrics.get("speed")})
+                        # every attempt's work (a failed start from multipliers' too)
+                        "iterations": sum(a.iterations for a in attempts),
+                        "solve_time_s": sum(a.solve_time for a in attempts),
+                        "objective": s.objective, "speed": s.metrics.get("speed"),
+                        **({"warm_start": note + (
+                            "; from them IPOPT failed, solved again from the point alone"
+                            if len(attempts) > 1 else "")} if i == 0 and note else {})})
     ok = [i for i, s in enumerate(solutions) if s.success] or list(range(len(solutions)))
     best = min(ok, key=lambda i: solutions[i].objective)
     records[best]["chosen"] = True
@@ -380,7 +390,7 @@ def run(problem: Problem, callback: Callable[[int, float, float], None] | None =
                                 total_mass=mass, wall_time=time.perf_counter() - t_start,
                                 window_first=nlp.window_first, starts=tuple(records),
                                 startup=startup,
-                                compile_time=nlp.compile_time)
+                                compile_time=nlp.compile_time, nlp_shape=nlp_shape(nlp))
     if spec.compare_limits and nlp.periodic:
         result = replace(result, limit_models=compare_limit_settings(result, callback, stage))
     return result
