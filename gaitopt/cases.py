@@ -22,7 +22,8 @@ import numpy as np
 
 from .metrics import Samples, evaluate
 from .optimize.driver import run as optimize_run
-from .optimize.warm_start import WarmStart
+from .optimize.nlp import Multipliers
+from .optimize.warm_start import SavedSolution, WarmStart
 from .parallel import Record
 from .spec import problem_from_dict
 from .shooting import N_BODY_STATES
@@ -35,8 +36,10 @@ def optimize_case(argument: dict[str, Any]) -> Record:
     Parameters
     ----------
     argument : dict
-        ``raw`` (the problem mapping), ``where`` (for messages), ``base_dir``, and ``run``
-        (a token of the run that computed it: a resumed run's cases are counted by it).
+        ``raw`` (the problem mapping), ``where`` (for messages), ``base_dir``, ``run``
+        (a token of the run that computed it: a resumed run's cases are counted by it), and
+        optionally ``solution`` (True: the record keeps the NLP's solution and multipliers,
+        a warm start's for a solve of the same shape: :func:`warm_start_of`).
 
     Returns
     -------
@@ -49,7 +52,9 @@ def optimize_case(argument: dict[str, Any]) -> Record:
         ``failures`` of the verification, ``iterations``, ``nodes`` (the body's node
         states, shape (6, K + 1): with ``parameters`` a warm start, :func:`warm_start_of`),
         ``paper_gait`` (the problem's own gait's speed and energy per distance),
-        ``wall_time``, ``worker``, ``host``, ``run``.
+        ``wall_time``, ``worker``, ``host``, ``run``; with ``solution`` asked for, also
+        ``solution``: ``w``, ``lam_g``, ``lam_x`` (lists) and the NLP's ``shape``
+        (:func:`gaitopt.optimize.warm_start.nlp_shape`).
     """
     start = time.perf_counter()
     problem = problem_from_dict(argument["raw"], argument["where"], Path(argument["base_dir"]))
@@ -72,6 +77,9 @@ def optimize_case(argument: dict[str, Any]) -> Record:
                        "energy_per_distance": per_distance(comp["paper_gait"])},
         "verified": {**comp["optimised"],
                      "energy_per_distance": per_distance(comp["optimised"])},
+        **({"solution": {"w": sol.w.tolist(), "lam_g": sol.multipliers.lam_g.tolist(),
+                         "lam_x": sol.multipliers.lam_x.tolist(), "shape": result.nlp_shape}}
+           if argument.get("solution") and sol.multipliers is not None else {}),
         "wall_time": time.perf_counter() - start, "worker": os.getpid(),
         "host": socket.gethostname(), "run": argument.get("run", ""),
     }
@@ -94,10 +102,18 @@ def simulate_case(argument: dict[str, Any]) -> Record:
 
 
 def warm_start_of(record: Record, source: str) -> WarmStart:
-    """A case's optimum (its CPG parameters and the body's node states) as the first start of
-    another solve of the same problem shape (:func:`gaitopt.optimize.driver.run`'s
-    ``guess``)."""
+    """A case's optimum (its CPG parameters and the body's node states, and its NLP's solution
+    and multipliers if the record keeps them) as the first start of another solve of the same
+    problem shape (:func:`gaitopt.optimize.driver.run`'s ``guess``; the multipliers are used
+    if that NLP has the same shape)."""
     theta = {name: np.atleast_1d(np.asarray(v, dtype=float))
              for name, v in record["parameters"].items()}
-    return WarmStart(Path("."), theta, np.asarray(record["nodes"], dtype=float), source)
+    kept = record.get("solution")
+    solution = None if not kept else SavedSolution(
+        np.asarray(kept["w"], dtype=float),
+        Multipliers(np.asarray(kept["lam_g"], dtype=float),
+                    np.asarray(kept["lam_x"], dtype=float)), kept["shape"])
+    return WarmStart(Path("."), theta, np.asarray(record["nodes"], dtype=float), source,
+                     solution=solution,
+                     missing="" if kept else "the case's record keeps no multipliers")
 

@@ -20,6 +20,16 @@ Every worker builds the symbolic model once per topology (``build_model`` is cac
 process) and loads the compiled functions from the disk cache (``$GAITOPT_CACHE``), which the
 parent fills first (:func:`gaitopt.sweep.simulator_for`, or a first case in this process).
 
+Starting and ending workers (:class:`Workers`). A pool's processes, a LocalCluster's
+scheduler and worker processes, or a client of an existing scheduler are started in a thread
+as soon as a job knows its backend, so that the start runs while the job prepares (its
+problem's cases, the compiled right-hand sides, the multi-start's samples), and one set of
+workers serves every :func:`run_tasks` call of the job (a Pareto front's ends, points and
+retries). Once a job has submitted its last case it may release them
+(:meth:`Workers.release`): the close runs in a thread while the job writes its results or
+runs its final solve, and the job waits for it at the end (:meth:`Workers.close`), so no
+worker outlives it.
+
 The case store (:class:`CaseStore`) receives each record as its case finishes, written
 atomically (a temporary file renamed over ``cases/<id>.json``), by this process only: a case
 is recorded once however many times a worker loss made it run, and a run that is interrupted
@@ -37,8 +47,8 @@ import multiprocessing
 import os
 import shutil
 import socket
+import threading
 import time
-import warnings
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -60,6 +70,15 @@ WORKER_PRELOAD = ("gaitopt.cases",)
 # process pool does not pay. The worker processes live for one run, so nothing is gained.
 SPAWN_ENVIRON = "distributed.nanny.pre-spawn-environ"
 UNSET_IN_WORKERS = ("MALLOC_TRIM_THRESHOLD_",)
+# Dask settings of gaitopt's LocalCluster. The workers' statistical profiler samples the
+# running task's stack every 10 ms (for the dashboard's profile page, which gaitopt's
+# LocalCluster does not serve: dashboard_address=None); off, it takes no CPU from the cases.
+# (A worker of an existing cluster, --scheduler, runs as its owner set it up.)
+LOCAL_CLUSTER_CONFIG = {"distributed.worker.profile.enabled": False}
+# The nannies stay: a LocalCluster's nanny is an object in this process (not a process of
+# its own) that spawns its worker process and starts it again if it dies, so a lost worker's
+# cases go on two workers, not one; a worker started without one (Dask's SubprocessCluster)
+# is a process of `python -m dask spec` that imports the same modules.
 PARTIAL_MANIFEST = "gaitopt-resume.json"
 CASES = "cases"
 
@@ -241,7 +260,8 @@ def copy_cases(folder: Path, destination: Path) -> None:
 # --------------------------------------------------------------------------- running
 def run_tasks(tasks: list[Task], backend: Backend, store: CaseStore | None = None,
               on_record: Callable[[str, Record, int, int], None] | None = None,
-              known: dict[str, Record] | None = None) -> dict[str, Record]:
+              known: dict[str, Record] | None = None,
+              workers: "Workers | None" = None) -> dict[str, Record]:
     """Run the tasks on the backend; skip those the store already holds.
 
     Parameters
@@ -255,6 +275,9 @@ def run_tasks(tasks: list[Task], backend: Backend, store: CaseStore | None = Non
         ``on_record(id, record, done, total)`` as each case is finished (or found finished).
     known : dict, optional
         Records of cases run before (an ``after`` may name them); not returned again.
+    workers : Workers, optional
+        Workers started before (of this backend), used and left running for the caller to
+        close; without them the backend's workers are started here and closed on return.
 
     Returns
     -------
@@ -313,7 +336,7 @@ def run_tasks(tasks: list[Task], backend: Backend, store: CaseStore | None = Non
             interrupt.check()          # a case an interrupt cut short is no result
             release(t.id)
     else:
-        with _executor(backend) as ex:
+        with _executor(backend, workers) as ex:
             pending: dict[Any, str] = {}
             while ready or pending:
                 while ready:
@@ -380,9 +403,10 @@ class _Dask:
 
         self.cluster = None
         if backend.scheduler is None:
-            with warnings.catch_warnings(), dask.config.set(
-                    {SPAWN_ENVIRON: worker_environ(dask.config.get(SPAWN_ENVIRON, {}))}):
-                warnings.simplefilter("ignore", UserWarning)   # "port 8787 in use": moves
+            # (the nannies copy dask's configuration as they are made: their workers, and
+            # those they start again after a loss, run with these settings)
+            with dask.config.set({**LOCAL_CLUSTER_CONFIG, SPAWN_ENVIRON: worker_environ(
+                    dask.config.get(SPAWN_ENVIRON, {}))}):
                 self.cluster = LocalCluster(n_workers=backend.jobs, threads_per_worker=1,
                                             processes=True, dashboard_address=None,
                                             silence_logs=logging.ERROR,
@@ -454,8 +478,88 @@ def _probe(address: str) -> None:
                              f"({exc.strerror or type(exc).__name__})") from None
 
 
+class Workers:
+    """A backend's workers, started in a thread as this is made (module docstring).
+
+    Parameters
+    ----------
+    backend : Backend
+        Serial: no workers (nothing starts; :meth:`executor` is None).
+
+    Use as a context manager around a job's preparation and its :func:`run_tasks` calls
+    (``workers=``): on leaving it the workers are closed and waited for, at once and
+    without a graceful drain if an exception (an interrupt) ends the block.
+    """
+
+    def __init__(self, backend: Backend):
+        self.backend = backend
+        self._executor: _Pool | _Dask | None = None
+        self._failure: BaseException | None = None
+        self._closing: threading.Thread | None = None
+        self._starting: threading.Thread | None = None
+        if backend.kind != "serial":
+            self._starting = threading.Thread(target=self._start, daemon=True,
+                                              name="gaitopt-workers-start")
+            self._starting.start()
+
+    def _start(self) -> None:
+        try:
+            self._executor = _Pool(self.backend.jobs) if self.backend.kind == "pool" \
+                else _Dask(self.backend)
+        except BaseException as exc:            # raised where the workers are first used
+            self._failure = exc
+
+    def executor(self) -> "_Pool | _Dask | None":
+        """The started executor (waiting for its start); its start's error raised here."""
+        if self._starting is not None:
+            self._starting.join()
+        if self._failure is not None:
+            raise self._failure
+        if self._closing is not None:
+            raise RuntimeError("the workers were released: no more cases can run")
+        return self._executor
+
+    def release(self) -> None:
+        """No more cases: close the workers in a thread (wait with :meth:`close`)."""
+        if self._closing is not None or self._starting is None:
+            return
+        self._starting.join()
+        if self._executor is None:
+            return
+        ex = self._executor
+        self._closing = threading.Thread(target=ex.close, args=(False,), daemon=True,
+                                         name="gaitopt-workers-close")
+        self._closing.start()
+
+    def close(self, error: bool = False) -> None:
+        """Close the workers (``error``: at once, ending a pool's processes) and wait."""
+        if self._starting is not None:
+            self._starting.join()
+        if self._closing is None and self._executor is not None:
+            self._executor.close(error)
+        elif self._closing is not None:
+            self._closing.join()
+        self._executor, self._starting = None, None
+
+    def __enter__(self) -> "Workers":
+        return self
+
+    def __exit__(self, kind, exc, tb) -> None:
+        if kind is None:
+            self.close()
+        else:
+            with interrupt.shielded():
+                self.close(error=True)
+
+
 @contextlib.contextmanager
-def _executor(backend: Backend):
+def _executor(backend: Backend, workers: Workers | None = None):
+    """The executor of ``workers`` (left running), or one started and closed here."""
+    if workers is not None:
+        if workers.backend != backend:
+            raise ValueError(f"workers of {workers.backend}, not of {backend}")
+        yield workers.executor()
+        return
     ex = _Pool(backend.jobs) if backend.kind == "pool" else _Dask(backend)
     try:
         yield ex

@@ -31,6 +31,7 @@ changes (a weighted objective's normalisation would change too: studies refuse o
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import csv
 import json
@@ -52,7 +53,7 @@ from .model.parameters import Topology
 from .spec.optimize import SampledStarts
 from .optimize.transcription import theta_layout
 from .optimize.driver import OptimizationResult, run as optimize_run
-from .parallel import Backend, CaseStore, Record, Task, run_tasks
+from .parallel import Backend, CaseStore, Record, Task, Workers, run_tasks
 from .spec import Problem, ProblemError, problem_from_dict
 from .sweep import METRICS, CaseResult, Sweep, SweepResult, case_cost
 
@@ -92,8 +93,12 @@ def warm_raw(raw: dict[str, Any], record: Record, problem: Problem,
     return out
 
 
-def _argument(raw: dict[str, Any], where: str, base_dir: str | Path) -> dict[str, Any]:
-    return {"raw": raw, "where": where, "base_dir": str(base_dir), "run": RUN_TOKEN}
+def _argument(raw: dict[str, Any], where: str, base_dir: str | Path,
+              solution: bool = False) -> dict[str, Any]:
+    """A case's argument (:func:`gaitopt.cases.optimize_case`); ``solution``: its record keeps
+    the NLP's solution and multipliers (a multi-start's, for the final run's warm start)."""
+    return {"raw": raw, "where": where, "base_dir": str(base_dir), "run": RUN_TOKEN,
+            **({"solution": True} if solution else {})}
 
 
 # --------------------------------------------------------------------------- sweeps
@@ -251,7 +256,7 @@ def multistart_tasks(problem: Problem) -> tuple[list[Task], list[dict[str, Any]]
         raw["optimize"] = {k: v for k, v in raw["optimize"].items() if k != "starts"}
         where = f"{problem.path}: optimize.starts: start {i + 1}/{len(gaits)}"
         tasks.append(Task(f"start{i + 1:04d}", optimize_case,
-                          _argument(raw, where, problem.base_dir)))
+                          _argument(raw, where, problem.base_dir, solution=True)))
     return tasks, gaits
 
 
@@ -264,7 +269,8 @@ def own_gait_task(problem: Problem) -> Task:
     raw = copy.deepcopy(problem.raw)
     raw["optimize"] = {k: v for k, v in raw["optimize"].items() if k != "starts"}
     return Task(OWN_GAIT, optimize_case, _argument(
-        raw, f"{problem.path}: optimize.starts: the problem's own gait", problem.base_dir))
+        raw, f"{problem.path}: optimize.starts: the problem's own gait", problem.base_dir,
+        solution=True))
 
 
 @dataclass(frozen=True)
@@ -288,8 +294,9 @@ class Multistart:
     final_source : str
         Which optimum the final run started from.
     wall_times : dict
-        [s]: ``starts`` (the parallel part, the executor's start and end included) and
-        ``final`` (the final run).
+        [s]: ``starts`` (the workers' start, the starts, until the last start's record),
+        ``final`` (the final run, while the workers close) and ``total`` (from the start
+        of the workers to their end, or the final run's if later).
     """
 
     records: dict[str, Record]
@@ -303,34 +310,48 @@ class Multistart:
 
 def run_multistart(problem: Problem, backend: Backend, store: CaseStore | None = None,
                    on_record: Callable[[str, Record, int, int], None] | None = None,
-                   stage: Callable[[str], None] | None = None) -> Multistart:
+                   stage: Callable[[str], None] | None = None,
+                   workers: Workers | None = None) -> Multistart:
     """Solve the sampled starts and the problem's own gait on the backend (in parallel), then
-    the best optimum in full in this process, warm-started from it (its CPG parameters and
-    node states: one short solve, its refinement and verification), for the report.
+    the best optimum in full in this process, warm-started from it (its CPG parameters, node
+    states and IPOPT's multipliers: one short solve, its refinement and verification), for
+    the report.
+
+    ``workers``: the backend's workers, started by the caller (they are released, not
+    closed, after the starts); without them they are started here, first, so that they
+    start while the starts are sampled, and closed in a thread while the final run solves
+    (:class:`gaitopt.parallel.Workers`).
 
     It used to solve from the problem's gait and from the best start's gait after the
     starts, in series: that solve from the problem's gait now runs with the starts."""
-    tasks, gaits = multistart_tasks(problem)
     t0 = time.perf_counter()
-    records = run_tasks([own_gait_task(problem), *tasks], backend, store, on_record)
-    t_starts = time.perf_counter() - t0
-    own = records.pop(OWN_GAIT)
-    clusters = cluster(records, problem)
-    best = best_verified(clusters)
-    if best is None:
-        return Multistart(records, gaits, own, clusters, None, "", {"starts": t_starts,
-                                                                     "final": 0.0})
-    first, source = best.record, f"{best.best}'s optimum"
-    if (own["status"] in ("verified", "solved, not verified")
-            and own["objective"] < best.objective):
-        first, source = own, "the problem's own gait's optimum (better than every start's)"
-    raw = copy.deepcopy(problem.raw)
-    raw["optimize"] = {k: v for k, v in raw["optimize"].items() if k != "starts"}
-    t1 = time.perf_counter()
-    final = optimize_run(problem_from_dict(raw, problem.path, Path(problem.base_dir)),
-                         stage=stage, guess=warm_start_of(first, source))
+    with contextlib.ExitStack() as stack:
+        if workers is None:
+            workers = stack.enter_context(Workers(backend))
+        tasks, gaits = multistart_tasks(problem)
+        records = run_tasks([own_gait_task(problem), *tasks], backend, store, on_record,
+                            workers=workers)
+        workers.release()                  # closing in a thread, while the final run solves
+        t_starts = time.perf_counter() - t0
+        own = records.pop(OWN_GAIT)
+        clusters = cluster(records, problem)
+        best = best_verified(clusters)
+        final, source, t_final = None, "", 0.0
+        if best is not None:
+            first, source = best.record, f"{best.best}'s optimum"
+            if (own["status"] in ("verified", "solved, not verified")
+                    and own["objective"] < best.objective):
+                first, source = own, ("the problem's own gait's optimum (better than every "
+                                      "start's)")
+            raw = copy.deepcopy(problem.raw)
+            raw["optimize"] = {k: v for k, v in raw["optimize"].items() if k != "starts"}
+            t1 = time.perf_counter()
+            final = optimize_run(problem_from_dict(raw, problem.path, Path(problem.base_dir)),
+                                 stage=stage, guess=warm_start_of(first, source))
+            t_final = time.perf_counter() - t1
     return Multistart(records, gaits, own, clusters, final, source,
-                      {"starts": t_starts, "final": time.perf_counter() - t1})
+                      {"starts": t_starts, "final": t_final,
+                       "total": time.perf_counter() - t0})
 
 
 @dataclass(frozen=True)

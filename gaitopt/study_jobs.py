@@ -23,7 +23,7 @@ from typing import Any, Callable
 from .optimize.driver import OptimizationResult
 from .spec.optimize import SampledStarts
 from .output import Outputs, default_folder, named_target
-from .parallel import (Backend, CaseStore, PartialError, SchedulerError, connect,
+from .parallel import (Backend, CaseStore, PartialError, SchedulerError, Workers, connect,
                        copy_cases, partial_folder, problem_key, run_tasks)
 from .spec import Problem, ProblemError
 from .report.pareto_figure import save_pareto
@@ -104,7 +104,10 @@ def sweep_job(args: argparse.Namespace, sweep: Sweep, inputs: list[Path],
                                "optimises each case once; run the study with `gaitopt "
                                "optimize` on one problem)")
     backend = backend_for(args, len(sweep.cases))
-    with Outputs("sweep", args.problem, inputs) as outputs:
+    # the workers start (in a thread) while this process prepares; they close while it
+    # writes the table and figures (gaitopt.parallel.Workers)
+    with Outputs("sweep", args.problem, inputs) as outputs, Workers(backend) as workers:
+        start = time.perf_counter()
         target = _target(args.out, sweep.name, args.problem)
         tmp = outputs.folder(target)
         key = problem_key("sweep", optimise, [c.raw for c in sweep.cases])
@@ -114,10 +117,11 @@ def sweep_job(args: argparse.Namespace, sweep: Sweep, inputs: list[Path],
             for case in sweep.cases:          # compile (or find) each rhs here first: the
                 simulator_for(case.problem)   # workers then only load it (cached per key)
         kind = "optimisation sweep" if optimise else "sweep"
-        start = time.perf_counter()
         with progress(f"{kind} {sweep.name} ({backend.describe()})", len(tasks),
                       not args.quiet) as update:
-            records = run_tasks(tasks, backend, store, _Counter(update, len(tasks)))
+            records = run_tasks(tasks, backend, store, _Counter(update, len(tasks)),
+                                workers=workers)
+        workers.release()
         result = sweep_result(sweep, records, backend.jobs, time.perf_counter() - start)
         data = result.to_json()
         data["executor"] = backend.describe()
@@ -173,7 +177,8 @@ def _multistart(args, problem: Problem, store: CaseStore, progress: Progress, tm
     backend = backend_for(args, n)
     with progress(f"{problem.name}: {n - 1} starts and the problem's gait "
                   f"({backend.describe()})", n, not args.quiet) as update:
-        outcome = run_multistart(problem, backend, store, _Counter(update, n))
+        outcome = run_multistart(problem, backend, store, _Counter(update, n))   # its own
+                                                 # workers, closed while its final run solves
     records, clusters, final = outcome.records, outcome.clusters, outcome.final
     spec = problem.spec.optimize.starts
     (tmp / "multistart.md").write_text(multistart_markdown(problem, clusters, records,
@@ -183,7 +188,7 @@ def _multistart(args, problem: Problem, store: CaseStore, progress: Progress, tm
     best = best_verified(clusters)
     wall = outcome.wall_times
     data = {"problem_file": problem.path, "executor": backend.describe(),
-            "wall_time": wall["starts"] + wall["final"], "wall_times": wall,
+            "wall_time": wall["total"], "wall_times": wall,
             "n_starts": len(records), "distinct_optima": [
                 {"best_start": c.best, "reached_by": c.count, "objective": c.objective,
                  "status": c.record["status"], "parameters": c.record["parameters"],
@@ -223,47 +228,49 @@ def _pareto(args, problem: Problem, store: CaseStore, progress: Progress,
     _, other = pareto_objectives(problem)
     n = problem.spec.optimize.pareto.points
     ends_tasks = pareto_ends(problem)
-    backend = backend_for(args, 2)
-    start = time.perf_counter()
-    with progress(f"{problem.name}: the front's ends ({backend.describe()})", 2,
-                  not args.quiet) as update:
-        ends = run_tasks(ends_tasks, backend, store, _Counter(update, 2))
-    try:
-        speeds = pareto_speeds(problem, ends)
-    except RuntimeError as exc:
-        print(f"gaitopt: error: {exc}", file=sys.stderr)
-        return EXIT_FAILED, f"{problem.name}: no Pareto front"
-    tasks = pareto_tasks(problem, speeds)
-    backend = backend_for(args, 2)          # two chains
-    with progress(f"{problem.name}: {n} points of the front ({backend.describe()})", n,
-                  not args.quiet) as update:
-        points = run_tasks(tasks, backend, store, _Counter(update, n), known=ends)
-    retries = pareto_retries(problem, speeds, tasks, points)
-    if retries:
-        with progress(f"{problem.name}: {len(retries)} points again, from their other "
-                      "neighbour", len(retries), not args.quiet) as update:
-            again = run_tasks(retries, backend_for(args, len(retries)), store,
-                              _Counter(update, len(retries)), known={**ends, **points})
-        for retry in retries:
-            first = retry.id.removesuffix("_retry")
-            if again[retry.id]["status"] == "verified":
-                points[first] = {**again[retry.id], "retried_from": retry.after,
-                                 "first_try": points[first]}
-    wall = time.perf_counter() - start
-    rows = pareto_rows(problem, speeds, points)
-    save_table(rows, {"min_speed": "m/s", "forward_speed": "m/s",
-                      "energy_per_distance": "J/m"}, tmp / "pareto.csv")
-    save_pareto([points[point_id(i)] for i in range(n)], ends, other,
-                f"{problem.name}: max_speed against {other}", tmp / "pareto.png")
-    unverified = [r["point"] for r in rows if r["status"] != "verified"]
-    data = {"problem_file": problem.path, "objectives": ["max_speed", other],
-            "executor": backend.describe(), "wall_time": wall, "speeds": speeds.tolist(),
-            "ends": ends, "points": [points[point_id(i)] for i in range(n)]}
-    (tmp / "pareto.json").write_text(dumps(data) + "\n")
-    line = (f"{problem.name}: Pareto front max_speed / {other}, {n} points, "
-            f"{n - len(unverified)} verified, in {wall:.1f} s on {backend.describe()}")
-    if unverified:
-        print(f"gaitopt: error: {problem.path}: Pareto points {unverified} not verified",
-              file=sys.stderr)
-        return EXIT_FAILED, line
-    return EXIT_OK, line
+    backend = backend_for(args, 2)          # two ends, then two chains, then the retries:
+    start = time.perf_counter()             # one set of workers for the three
+    with Workers(backend) as workers:
+        with progress(f"{problem.name}: the front's ends ({backend.describe()})", 2,
+                      not args.quiet) as update:
+            ends = run_tasks(ends_tasks, backend, store, _Counter(update, 2), workers=workers)
+        try:
+            speeds = pareto_speeds(problem, ends)
+        except RuntimeError as exc:
+            print(f"gaitopt: error: {exc}", file=sys.stderr)
+            return EXIT_FAILED, f"{problem.name}: no Pareto front"
+        tasks = pareto_tasks(problem, speeds)
+        with progress(f"{problem.name}: {n} points of the front ({backend.describe()})", n,
+                      not args.quiet) as update:
+            points = run_tasks(tasks, backend, store, _Counter(update, n), known=ends,
+                               workers=workers)
+        retries = pareto_retries(problem, speeds, tasks, points)
+        if retries:
+            with progress(f"{problem.name}: {len(retries)} points again, from their other "
+                          "neighbour", len(retries), not args.quiet) as update:
+                again = run_tasks(retries, backend, store, _Counter(update, len(retries)),
+                                  known={**ends, **points}, workers=workers)
+            for retry in retries:
+                first = retry.id.removesuffix("_retry")
+                if again[retry.id]["status"] == "verified":
+                    points[first] = {**again[retry.id], "retried_from": retry.after,
+                                     "first_try": points[first]}
+        wall = time.perf_counter() - start
+        workers.release()                   # closing while the table and figure are drawn
+        rows = pareto_rows(problem, speeds, points)
+        save_table(rows, {"min_speed": "m/s", "forward_speed": "m/s",
+                          "energy_per_distance": "J/m"}, tmp / "pareto.csv")
+        save_pareto([points[point_id(i)] for i in range(n)], ends, other,
+                    f"{problem.name}: max_speed against {other}", tmp / "pareto.png")
+        unverified = [r["point"] for r in rows if r["status"] != "verified"]
+        data = {"problem_file": problem.path, "objectives": ["max_speed", other],
+                "executor": backend.describe(), "wall_time": wall, "speeds": speeds.tolist(),
+                "ends": ends, "points": [points[point_id(i)] for i in range(n)]}
+        (tmp / "pareto.json").write_text(dumps(data) + "\n")
+        line = (f"{problem.name}: Pareto front max_speed / {other}, {n} points, "
+                f"{n - len(unverified)} verified, in {wall:.1f} s on {backend.describe()}")
+        if unverified:
+            print(f"gaitopt: error: {problem.path}: Pareto points {unverified} not verified",
+                  file=sys.stderr)
+            return EXIT_FAILED, line
+        return EXIT_OK, line
