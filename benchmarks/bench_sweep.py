@@ -13,27 +13,41 @@ cases, and that both runs give the same table. Target (issue 3): the Fig. 8 swee
 2 minutes on this 2-core machine, using both cores.
 
 Issue 12: the same sweep through :func:`gaitopt.parallel.run_tasks` on a Dask LocalCluster
-of 2 workers (its start included; target: within 10 % of the pool's wall time), and 16
-sampled starts of problems/max_speed.yaml (Sobol over frequency, phase lags and fin phase)
+of 2 workers (target: within 10 % of the pool's wall time), timed as the pool is: from
+starting the workers (:class:`gaitopt.parallel.Workers`, in a thread while the cases are
+listed) to their close, waited for. Then the sweep as a user runs it, ``gaitopt sweep`` in a
+fresh process, end to end (the interpreter's start, reading the problem, the workers, the
+cases, the table and figures written), on the pool (``--jobs 2``) and on Dask (``--executor
+dask --jobs 2``): there the LocalCluster starts while the job prepares and closes while it
+draws its figures, as for every user; the two tables must be identical to the digit.
+
+16 sampled starts of problems/max_speed.yaml (Sobol over frequency, phase lags and fin phase)
 on a LocalCluster of 1 and of 2 workers (target: 2 workers at least 1.7x faster), through
-:func:`gaitopt.studies.run_multistart` as ``gaitopt optimize`` runs them: the starts and the
-problem's own gait on the workers (the cluster's start and close included), then the best
-optimum's final run in this process; the speed-up of the starts and end to end.
+:func:`gaitopt.studies.run_multistart` as ``gaitopt optimize`` runs them: the workers start
+(while the starts are sampled), the starts and the problem's own gait run on them, then
+the best optimum's final run in this process (warm from its solution and multipliers)
+while the workers close. Shown: the starts (from the workers' start to the last start's
+record), the final run, and the total (to the workers' close, waited for); the speed-up of
+the starts and of the total.
 Where the time goes: benchmarks/profile_sweep.py.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import math
+import os
 import resource
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from gaitopt.parallel import Backend, run_tasks  # noqa: E402
+from gaitopt.parallel import Backend, Workers, run_tasks  # noqa: E402
 from gaitopt.problem import load_problem, problem_from_dict  # noqa: E402
 from gaitopt.studies import (multistart_tasks, run_multistart, simulation_tasks,  # noqa: E402
                              sweep_result)
@@ -71,12 +85,31 @@ def timed(sweep, jobs: int):
     return result, wall, (cpu_seconds() - cpu0) / wall
 
 
-def timed_tasks(tasks, backend: Backend):
-    """Wall time of the tasks on the backend (a LocalCluster's start included)."""
+def timed_tasks(sweep, backend: Backend):
+    """Wall time of the sweep's cases on the backend, from starting its workers (in a
+    thread, while the cases are listed and their right-hand sides found, as
+    ``gaitopt sweep`` does) to their close, waited for."""
     cpu0, t0 = cpu_seconds(), time.perf_counter()
-    records = run_tasks(tasks, backend)
+    with Workers(backend) as workers:
+        tasks = simulation_tasks(sweep)
+        for case in sweep.cases:
+            simulator_for(case.problem)
+        records = run_tasks(tasks, backend, workers=workers)
     wall = time.perf_counter() - t0
     return records, wall, (cpu_seconds() - cpu0) / wall
+
+
+def cli_sweep(problem: str, flags: list[str], out: Path) -> tuple[float, list[list[str]]]:
+    """``gaitopt sweep`` in a fresh process, end to end: its wall time and its table."""
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+        [str(Path(__file__).resolve().parents[1]), os.environ.get("PYTHONPATH", "")]),
+        "MPLBACKEND": "Agg"}
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "gaitopt.cli", "sweep", problem, "--quiet",
+                    "--out", str(out), *flags], check=True, env=env)
+    wall = time.perf_counter() - t0
+    with (out / "sweep.csv").open(newline="") as fh:
+        return wall, list(csv.reader(fh))
 
 
 def multistart_problem(count: int):
@@ -127,7 +160,7 @@ def main() -> None:
     print(f"speed-up {t1 / t2:.2f}x on {parallel.jobs} processes; identical tables: {same}; "
           f"under 2 minutes: {max(t1, t2) < 120}")
 
-    records, t3, busy3 = timed_tasks(simulation_tasks(sweep), Backend("dask", args.jobs))
+    records, t3, busy3 = timed_tasks(sweep, Backend("dask", args.jobs))
     print("(the pool's time: starting its spawned processes, the cases, ending the pool; "
           "Dask's: importing distributed, starting the LocalCluster (scheduler, nannies, "
           "worker processes preloading gaitopt.cases), the cases, closing the cluster)")
@@ -139,6 +172,15 @@ def main() -> None:
           f"{t3 / t2:.2f}x the pool's wall time (target <= 1.10); identical table: "
           f"{same_dask}")
 
+    with tempfile.TemporaryDirectory() as tmp:
+        t_pool, table_pool = cli_sweep(args.problem, ["--jobs", str(args.jobs)],
+                                       Path(tmp) / "pool")
+        t_dask, table_dask = cli_sweep(args.problem, ["--executor", "dask", "--jobs",
+                                                      str(args.jobs)], Path(tmp) / "dask")
+    print(f"`gaitopt sweep` end to end in a fresh process: pool of {args.jobs} {t_pool:.2f} s, "
+          f"Dask {args.jobs} workers {t_dask:.2f} s = {t_dask / t_pool:.2f}x the pool's "
+          f"(target <= 1.10); identical sweep.csv: {table_pool == table_dask}")
+
     problem = multistart_problem(args.starts)
     tasks, _ = multistart_tasks(problem)
     tasks[0].function(tasks[0].argument)      # compile (or find) the NLP's functions first
@@ -148,18 +190,24 @@ def main() -> None:
         runs[n] = run_multistart(problem, Backend("dask", n))
         wall = runs[n].wall_times
         print(f"{args.starts} sampled starts and the problem's gait on {n} Dask worker"
-              f"{'s' if n > 1 else ''}: {wall['starts']:.2f} s (LocalCluster start and close "
-              f"included), then the final run in this process {wall['final']:.2f} s; "
-              f"{(cpu_seconds() - cpu0) / (wall['starts'] + wall['final']):.2f} busy cores")
+              f"{'s' if n > 1 else ''}: {wall['starts']:.2f} s (the LocalCluster's start "
+              f"included), then the final run in this process {wall['final']:.2f} s (the "
+              f"cluster closing meanwhile), {wall['total']:.2f} s in all; "
+              f"{(cpu_seconds() - cpu0) / wall['total']:.2f} busy cores")
     one, two = runs[1], runs[args.jobs]
     agree = all(math.isclose(one.records[k]["objective"], two.records[k]["objective"],
                              rel_tol=1e-9)
                 for k in one.records if one.records[k]["status"] != "failed")
+    same_final = (one.final is not None and two.final is not None
+                  and one.final.solution.objective == two.final.solution.objective)
     w1, w2 = one.wall_times, two.wall_times
     print(f"speed-up on {args.jobs} workers: the starts {w1['starts'] / w2['starts']:.2f}x "
-          f"(target >= 1.7), end to end (with the final run) "
-          f"{(w1['starts'] + w1['final']) / (w2['starts'] + w2['final']):.2f}x; same optima: "
-          f"{agree}; distinct optima {len(two.clusters)}, final run from {two.final_source}")
+          f"(target >= 1.7), in all (with the final run) {w1['total'] / w2['total']:.2f}x; "
+          f"same optima: {agree}, same final optimum: {same_final}; distinct optima "
+          f"{len(two.clusters)}, final run from {two.final_source} "
+          f"({two.final.starts[0]['iterations'] if two.final else '-'} iterations, "
+          f"{two.final.starts[0].get('warm_start', '') if two.final else ''})")
+
 
 if __name__ == "__main__":
     main()

@@ -24,7 +24,7 @@ import yaml
 
 from gaitopt.cli import main
 from gaitopt.parallel import (WORKER_PRELOAD, Backend, CaseStore, PartialError, Task,
-                              copy_cases, partial_folder, partial_path, run_tasks,
+                              Workers, copy_cases, partial_folder, partial_path, run_tasks,
                               worker_environ)
 from gaitopt.problem import problem_from_dict
 from gaitopt.serialize import plain
@@ -167,20 +167,36 @@ def _worker_state(argument: dict) -> dict:
     this module imports gaitopt.cases itself, so sys.modules could not tell)."""
     from distributed import get_worker       # (in the worker: distributed is running there)
 
+    import dask
+
     return {"status": "ok", "trim": os.environ.get("MALLOC_TRIM_THRESHOLD_"),
             "preloaded": [p.name for p in get_worker().preloads],
-            "omp": os.environ.get("OMP_NUM_THREADS")}
+            "omp": os.environ.get("OMP_NUM_THREADS"),
+            "profiler": dask.config.get("distributed.worker.profile.enabled"),
+            "worker": os.getpid()}
 
 
 def test_local_cluster_workers_preload_and_keep_glibcs_malloc_defaults():
-    """gaitopt's LocalCluster: workers start with gaitopt.cases imported and without Dask's
-    MALLOC_TRIM_THRESHOLD_ (12 % more CPU per sweep case, gaitopt.parallel), the rest of
-    Dask's worker environment kept (OMP_NUM_THREADS=1)."""
+    """gaitopt's LocalCluster: workers start with gaitopt.cases imported, without Dask's
+    MALLOC_TRIM_THRESHOLD_ (12 % more CPU per sweep case, gaitopt.parallel) and without the
+    statistical profiler, the rest of Dask's worker environment kept (OMP_NUM_THREADS=1).
+    Workers started ahead serve two run_tasks calls (one worker process for both), and once
+    released take no more cases."""
     assert worker_environ({"MALLOC_TRIM_THRESHOLD_": 65536, "OMP_NUM_THREADS": 1}) == {
         "OMP_NUM_THREADS": 1}
-    records = run_tasks([Task("env", _worker_state, {})], Backend("dask", 1))
-    assert records["env"] == {"status": "ok", "trim": None,
-                              "preloaded": list(WORKER_PRELOAD), "omp": "1"}
+    backend = Backend("dask", 1)
+    with Workers(backend) as workers:
+        first = run_tasks([Task("env", _worker_state, {})], backend, workers=workers)
+        again = run_tasks([Task("again", _worker_state, {})], backend, workers=workers)
+        workers.release()
+        with pytest.raises(RuntimeError, match="released"):
+            run_tasks([Task("late", _worker_state, {})], backend, workers=workers)
+        with pytest.raises(ValueError, match="workers of"):
+            run_tasks([Task("other", _worker_state, {})], Backend("dask", 2), workers=workers)
+    pid = first["env"].pop("worker")
+    assert first["env"] == {"status": "ok", "trim": None, "preloaded": list(WORKER_PRELOAD),
+                            "omp": "1", "profiler": False}
+    assert again["again"]["worker"] == pid
 
 
 def _short_sweep(tmp_path: Path, n: int) -> Path:
