@@ -47,11 +47,18 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from gaitopt.parallel import Backend, Workers, run_tasks  # noqa: E402
-from gaitopt.problem import load_problem, problem_from_dict  # noqa: E402
-from gaitopt.studies import (multistart_tasks, run_multistart, simulation_tasks,  # noqa: E402
-                             sweep_result)
-from gaitopt.sweep import METRICS, available_cpus, load_sweep, run_sweep, simulator_for  # noqa: E402
+# Every spawned worker process (the pool's, a LocalCluster's) runs its parent's main file
+# again, as "__mp_main__", before its first case. The workers of `gaitopt sweep` and
+# `gaitopt optimize` so import gaitopt.cli, a few milliseconds (its imports are lazy); this
+# file's imports, gaitopt.studies and scipy.stats among them (~1.5 s of CPU in a fresh
+# interpreter), would be paid by every worker of the bench alone: they are skipped there.
+if __name__ != "__mp_main__":
+    from gaitopt.parallel import Backend, Workers, run_tasks  # noqa: E402
+    from gaitopt.problem import load_problem, problem_from_dict  # noqa: E402
+    from gaitopt.studies import (multistart_tasks, run_multistart,  # noqa: E402
+                                 simulation_tasks, sweep_result)
+    from gaitopt.sweep import (METRICS, available_cpus, load_sweep,  # noqa: E402
+                               run_sweep, simulator_for)
 
 PROBLEM = Path(__file__).resolve().parents[1] / "problems" / "paper_fig8_fish_vs_dolphin.yaml"
 STARTS = Path(__file__).resolve().parents[1] / "problems" / "max_speed.yaml"
