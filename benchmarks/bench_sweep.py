@@ -137,80 +137,111 @@ def equal(a: float, b: float, rel_tol: float = 1e-12, abs_tol: float = 1e-15) ->
     return math.isclose(a, b, rel_tol=rel_tol, abs_tol=abs_tol)
 
 
+def pairs(label: str, names: tuple[str, str], times: dict[str, list[float]]) -> str:
+    """The repeats of two alternated runs and their best (the least disturbed: other
+    processes only ever add time)."""
+    a, b = (times[n] for n in names)
+    return (f"{label}: {names[0]} " + ", ".join(f"{t:.2f}" for t in a) + f" s; {names[1]} "
+            + ", ".join(f"{t:.2f}" for t in b) + f" s; best {min(a):.2f} against "
+            f"{min(b):.2f} s")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--problem", default=str(PROBLEM))
     parser.add_argument("--jobs", type=int, default=2, help="processes of the parallel run")
     parser.add_argument("--starts", type=int, default=16, help="sampled starts")
+    parser.add_argument("--repeat", type=int, default=2,
+                        help="runs of each parallel setting, alternated (the best shown)")
     args = parser.parse_args()
 
     sweep = load_sweep(args.problem)
     simulator_for(sweep.cases[0].problem)          # compile (or find) the cached rhs first
     print(f"{sweep.name}: {len(sweep.cases)} cases, {sweep.cases[0].problem.simulation.duration:g}"
-          f" s simulated each; {available_cpus()} CPUs available")
+          f" s simulated each; {available_cpus()} CPUs available; each parallel setting run "
+          f"{args.repeat} times, alternated with the one it is compared with (the machine is "
+          "shared: the best of the repeats is the least disturbed)")
 
     before = others_busy()
     print(f"cores busy with other processes before the runs: {before:.2f}"
           + ("  (the machine is shared: a speed-up needs free cores)" if before > 0.3 else ""))
     serial, t1, busy1 = timed(sweep, 1)
-    parallel, t2, busy2 = timed(sweep, args.jobs)
-    for result in (serial, parallel):
-        if result.n_failed:
-            sys.exit(f"{result.n_failed} case(s) failed: {[r.error for r in result.results]}")
-    same = all(equal(a.metrics[m.name], b.metrics[m.name])
-               for a, b in zip(serial.results, parallel.results) for m in METRICS)
-    workers = len({r.worker for r in parallel.results})
-
-    print(f"{'processes':>10} {'wall [s]':>9} {'busy cores':>11} {'workers':>8}")
-    print(f"{1:>10} {t1:>9.2f} {busy1:>11.2f} {1:>8}")
-    print(f"{parallel.jobs:>10} {t2:>9.2f} {busy2:>11.2f} {workers:>8}")
-    print(f"speed-up {t1 / t2:.2f}x on {parallel.jobs} processes; identical tables: {same}; "
-          f"under 2 minutes: {max(t1, t2) < 120}")
-
-    records, t3, busy3 = timed_tasks(sweep, Backend("dask", args.jobs))
+    times: dict[str, list[float]] = {"pool": [], "Dask": [], "CLI pool": [], "CLI Dask": []}
+    same = same_dask = same_cli = True
     print("(the pool's time: starting its spawned processes, the cases, ending the pool; "
           "Dask's: importing distributed, starting the LocalCluster (scheduler, nannies, "
-          "worker processes preloading gaitopt.cases), the cases, closing the cluster)")
-    dask = sweep_result(sweep, records, args.jobs, t3)
-    same_dask = all(equal(a.metrics[m.name], b.metrics[m.name],
-                                 abs_tol=1e-15)
-                    for a, b in zip(serial.results, dask.results) for m in METRICS)
-    print(f"Dask, {args.jobs} local workers: {t3:.2f} s wall, {busy3:.2f} busy cores, "
-          f"{t3 / t2:.2f}x the pool's wall time (target <= 1.10); identical table: "
-          f"{same_dask}")
+          "worker processes preloading gaitopt.cases) while the cases are listed, the cases, "
+          "closing the cluster)")
+    for _ in range(args.repeat):
+        parallel, t2, busy2 = timed(sweep, args.jobs)
+        records, t3, busy3 = timed_tasks(sweep, Backend("dask", args.jobs))
+        dask = sweep_result(sweep, records, args.jobs, t3)
+        for result in (serial, parallel, dask):
+            if result.n_failed:
+                sys.exit(f"{result.n_failed} case(s) failed: "
+                         f"{[r.error for r in result.results]}")
+        same &= all(equal(a.metrics[m.name], b.metrics[m.name])
+                    for a, b in zip(serial.results, parallel.results) for m in METRICS)
+        same_dask &= all(equal(a.metrics[m.name], b.metrics[m.name])
+                         for a, b in zip(serial.results, dask.results) for m in METRICS)
+        times["pool"].append(t2)
+        times["Dask"].append(t3)
+        print(f"  pool of {args.jobs}: {t2:.2f} s ({busy2:.2f} busy cores, "
+              f"{len({r.worker for r in parallel.results})} workers); Dask, {args.jobs} "
+              f"workers: {t3:.2f} s ({busy3:.2f} busy cores); others busy now "
+              f"{others_busy(0.5):.2f}")
+    print(f"1 process: {t1:.2f} s ({busy1:.2f} busy cores); speed-up of the best pool run "
+          f"{t1 / min(times['pool']):.2f}x; identical tables: pool {same}, Dask {same_dask}")
+    print(pairs("the Fig. 8 sweep's cases", ("pool", "Dask"), times)
+          + f": Dask {min(times['Dask']) / min(times['pool']):.2f}x the pool's wall time "
+          "(target <= 1.10)")
 
     with tempfile.TemporaryDirectory() as tmp:
-        t_pool, table_pool = cli_sweep(args.problem, ["--jobs", str(args.jobs)],
-                                       Path(tmp) / "pool")
-        t_dask, table_dask = cli_sweep(args.problem, ["--executor", "dask", "--jobs",
-                                                      str(args.jobs)], Path(tmp) / "dask")
-    print(f"`gaitopt sweep` end to end in a fresh process: pool of {args.jobs} {t_pool:.2f} s, "
-          f"Dask {args.jobs} workers {t_dask:.2f} s = {t_dask / t_pool:.2f}x the pool's "
-          f"(target <= 1.10); identical sweep.csv: {table_pool == table_dask}")
+        for r in range(args.repeat):
+            t, table_pool = cli_sweep(args.problem, ["--jobs", str(args.jobs)],
+                                      Path(tmp) / f"pool{r}")
+            times["CLI pool"].append(t)
+            t, table_dask = cli_sweep(args.problem, ["--executor", "dask", "--jobs",
+                                                     str(args.jobs)], Path(tmp) / f"dask{r}")
+            times["CLI Dask"].append(t)
+            same_cli &= table_pool == table_dask
+    print(pairs("`gaitopt sweep` end to end in a fresh process", ("CLI pool", "CLI Dask"),
+                times) + f": Dask {min(times['CLI Dask']) / min(times['CLI pool']):.2f}x the "
+          f"pool's (target <= 1.10); identical sweep.csv: {same_cli}")
 
     problem = multistart_problem(args.starts)
     tasks, _ = multistart_tasks(problem)
     tasks[0].function(tasks[0].argument)      # compile (or find) the NLP's functions first
-    runs = {}
-    for n in (1, args.jobs):
-        cpu0 = cpu_seconds()
-        runs[n] = run_multistart(problem, Backend("dask", n))
-        wall = runs[n].wall_times
-        print(f"{args.starts} sampled starts and the problem's gait on {n} Dask worker"
-              f"{'s' if n > 1 else ''}: {wall['starts']:.2f} s (the LocalCluster's start "
-              f"included), then the final run in this process {wall['final']:.2f} s (the "
-              f"cluster closing meanwhile), {wall['total']:.2f} s in all; "
-              f"{(cpu_seconds() - cpu0) / wall['total']:.2f} busy cores")
-    one, two = runs[1], runs[args.jobs]
-    agree = all(math.isclose(one.records[k]["objective"], two.records[k]["objective"],
+    runs: dict[int, list] = {1: [], args.jobs: []}
+    for _ in range(args.repeat):
+        for n in (1, args.jobs):
+            cpu0 = cpu_seconds()
+            outcome = run_multistart(problem, Backend("dask", n))
+            runs[n].append(outcome)
+            wall = outcome.wall_times
+            print(f"  {args.starts} sampled starts and the problem's gait on {n} Dask worker"
+                  f"{'s' if n > 1 else ''}: {wall['starts']:.2f} s (the LocalCluster's start "
+                  f"included), then the final run in this process {wall['final']:.2f} s "
+                  f"(the cluster closing meanwhile), {wall['total']:.2f} s in all; "
+                  f"{(cpu_seconds() - cpu0) / wall['total']:.2f} busy cores; others busy now "
+                  f"{others_busy(0.5):.2f}")
+    one, two = runs[1][0], runs[args.jobs][0]
+    agree = all(math.isclose(a.records[k]["objective"], b.records[k]["objective"],
                              rel_tol=1e-9)
-                for k in one.records if one.records[k]["status"] != "failed")
-    same_final = (one.final is not None and two.final is not None
-                  and one.final.solution.objective == two.final.solution.objective)
-    w1, w2 = one.wall_times, two.wall_times
-    print(f"speed-up on {args.jobs} workers: the starts {w1['starts'] / w2['starts']:.2f}x "
-          f"(target >= 1.7), in all (with the final run) {w1['total'] / w2['total']:.2f}x; "
-          f"same optima: {agree}, same final optimum: {same_final}; distinct optima "
+                for a in runs[1] for b in runs[args.jobs]
+                for k in a.records if a.records[k]["status"] != "failed")
+    same_final = all(r.final is not None and r.final.solution.objective
+                     == one.final.solution.objective for rs in runs.values() for r in rs)
+    starts = {"1 worker": [r.wall_times["starts"] for r in runs[1]],
+              f"{args.jobs} workers": [r.wall_times["starts"] for r in runs[args.jobs]]}
+    total = {"1 worker": [r.wall_times["total"] for r in runs[1]],
+             f"{args.jobs} workers": [r.wall_times["total"] for r in runs[args.jobs]]}
+    names = ("1 worker", f"{args.jobs} workers")
+    print(pairs("the starts", names, starts) + ": speed-up "
+          f"{min(starts[names[0]]) / min(starts[names[1]]):.2f}x (target >= 1.7)")
+    print(pairs("in all, with the final run", names, total) + ": speed-up "
+          f"{min(total[names[0]]) / min(total[names[1]]):.2f}x")
+    print(f"same optima: {agree}, same final optimum: {same_final}; distinct optima "
           f"{len(two.clusters)}, final run from {two.final_source} "
           f"({two.final.starts[0]['iterations'] if two.final else '-'} iterations, "
           f"{two.final.starts[0].get('warm_start', '') if two.final else ''})")
