@@ -37,6 +37,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from .. import interrupt
 from ..output import read_manifest
 from ..spec import Problem
 from ..reader import ProblemError, quote
@@ -100,8 +101,11 @@ def save_solution(path: Path, solution: NLPSolution, shape: dict[str, Any]) -> N
         return
     path = Path(path)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with tmp.open("wb") as fh:           # a file object: numpy would append .npz to a name
-        np.savez(fh, format=np.array(SOLUTION_FORMAT), w=np.asarray(solution.w, dtype=float),
+    # (a few milliseconds that a signal must not cut between opening the file and closing
+    # it: the interrupt is raised once it is closed, and the scratch folder then discarded)
+    with interrupt.deferred(), tmp.open("wb") as fh:   # a file object: numpy would append
+        np.savez(fh, format=np.array(SOLUTION_FORMAT),  # .npz to a name
+                 w=np.asarray(solution.w, dtype=float),
                  lam_g=np.asarray(solution.multipliers.lam_g, dtype=float),
                  lam_x=np.asarray(solution.multipliers.lam_x, dtype=float),
                  shape=np.array(json.dumps(shape, sort_keys=True)))
