@@ -297,14 +297,17 @@ class OptimizationRun(SimulationRun):
         """Solved, and the optimum verified by simulation."""
         return self.summary.get("status") == "verified"
 
-    def write(self, folder: Path) -> None:
+    def write(self, folder: Path, race: bool = True) -> None:
+        """Write the result's files; ``race``: also ``race.gif`` (the paper gait and the
+        optimum side by side, about half of a small problem's run; ``--no-animation`` skips
+        it)."""
         result: OptimizationResult = self.details
         (folder / "summary.json").write_text(dumps(self.summary) + "\n")
         result.verification.orbit.save_csv(folder / "trajectory.csv")
         optimization.write_figures(result, folder)
         animation.save_motion(result.verification.orbit, folder / animation.MOTION_FILE,
                               mode=result.problem.spec.mode)
-        race = optimization.write_race(result, folder) is not None
+        race = race and optimization.write_race(result, folder) is not None
         (folder / "report.md").write_text(optimization.report_markdown(self.summary, self.name,
                                                                     race=race))
 

@@ -74,7 +74,8 @@ def _run(args: argparse.Namespace) -> Any:
     if command == "simulate":
         return jobs.simulate_job(args.problem, args.out, display)
     if command == "optimize":
-        return jobs.optimize_job(args.problem, args.out, display, execution)
+        return jobs.optimize_job(args.problem, args.out, display, execution,
+                                 race=not args.no_animation)
     if command == "sweep":
         return jobs.sweep_job(args.problem, args.out, execution, display)
     if command == "calibrate":
@@ -140,6 +141,9 @@ def build_parser() -> argparse.ArgumentParser:
     # the executor (process pool or Dask) and resumable runs (gaitopt.parallel, study_jobs)
     add_executor_flags(swp, _positive_int, jobs=False)
     add_executor_flags(opt, _positive_int)
+    opt.add_argument("--no-animation", action="store_true",
+                     help="do not draw race.gif (the paper gait and the optimum swimming side "
+                          "by side from rest; about half of a small problem's run time)")
     cal = _problem_job(sub, "calibrate", "fit uncertain parameters to target figures (IPOPT "
                        "through the dynamics), verify by simulation", "calibrate")
     cal.add_argument("--write-robot", metavar="PATH",

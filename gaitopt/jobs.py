@@ -170,16 +170,18 @@ def simulate_job(problem_file: str, out: str | None = None,
 
 
 def optimize_job(problem_file: str, out: str | None = None,
-                 display: Display = QUIET, execution: Execution = Execution()) -> Outcome:
+                 display: Display = QUIET, execution: Execution = Execution(),
+                 race: bool = True) -> Outcome:
     """``gaitopt optimize``: failed if the solver failed or the optimum is not verified
-    (the status and diagnostics are written all the same)."""
+    (the status and diagnostics are written all the same); ``race``: with ``race.gif``
+    (``--no-animation``: without)."""
     problem = spec.read(problem_file)     # a missing optimize: section fails in run()
     if is_study(problem.spec.optimize):              # sampled starts, a Pareto front
         from . import study_jobs     # scipy and Dask: imported by the runs that use them
         return _study(study_jobs.optimize_job(
             execution.arguments(problem_file, out, display), problem,
             [Path(p) for p in api.problem_inputs(problem)], _case_progress(display),
-            lambda result, folder: api.optimization_run(result).write(folder)))
+            lambda result, folder: api.optimization_run(result).write(folder, race)))
     for flag, given in (("--jobs", execution.jobs is not None), ("--resume", execution.resume),
                         ("--scheduler", execution.scheduler is not None),
                         ("--executor", execution.executor != "auto")):
@@ -194,7 +196,7 @@ def optimize_job(problem_file: str, out: str | None = None,
             scratch = outputs.folder(where.target(problem.name))
             with display.solver(problem.name) as (callback, stage):
                 run = api.optimize(problem, callback=callback, stage=stage)
-            run.write(scratch)
+            run.write(scratch, race)
     except SimulationError as exc:                # nothing written, an earlier result kept
         return Outcome.of(True, ("error", f"{problem_file}: {exc}"))
     result, data = run.details, run.summary

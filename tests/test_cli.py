@@ -83,5 +83,6 @@ def test_progress_displays_render_without_error(force_terminal, tmp_path, capsys
     opt = yaml.safe_load((PROBLEMS / "max_speed.yaml").read_text())   # compiled by others
     opt["robot"] = str(PROBLEMS / opt["robot"])
     path.write_text(yaml.safe_dump(opt))
-    assert main(["optimize", str(path), "--out", str(tmp_path / "opt")]) == 0
+    # (race.gif, drawn after the display has closed, left out)
+    assert main(["optimize", str(path), "--out", str(tmp_path / "opt"), "--no-animation"]) == 0
     assert "Traceback" not in capsys.readouterr().err

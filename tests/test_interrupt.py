@@ -12,7 +12,8 @@ result complete (counted as "completed"; most tries must be real interrupts).
 Moments: 7 of each job's 10 tries are uniform over the job's running time (fixed seed), 3
 come the moment its scratch folder holds its first result file (while writing). SIGINT and
 SIGTERM alternate. The tries of simulate and optimize run in two lanes at once, each with its
-own output folder and earlier result (a sweep, with two worker processes, in one). Tiny
+own output folder and earlier result (a sweep, with two worker processes, in one); optimize's
+second lane runs with ``--no-animation``, so that its tries fall on the rest of the run. Tiny
 problems (1 s simulations, K = 10) keep each run to a few seconds; the file took 3.5 min on
 the shared 2 cores at a load average of 4.7 (README, Tests).
 """
@@ -235,7 +236,10 @@ def test_interrupts_at_random_moments_are_clean(job, tmp_path):
         folder = tmp_path / f"lane{k}"
         folder.mkdir()
         (folder / f"{job}.yaml").write_bytes((tmp_path / f"{job}.yaml").read_bytes())
-        lanes.append(Lane(folder, argv))
+        # optimize's second lane without race.gif (--no-animation): the first lane's tries
+        # still fall on drawing it, the second's on the rest of the run, at half the cost
+        lanes.append(Lane(folder, argv + (["--no-animation"] if job == "optimize" and k
+                                          else [])))
     rng = random.Random(f"{SEED}-{job}")
     threads = [threading.Thread(target=lane.prepare) for lane in lanes]
     for t in threads:

@@ -82,9 +82,9 @@ def test_verification_flags_a_too_coarse_integrator():
     assert any("node_deviation" in f or "objective" in f for f in result.verification.failures)
 
 
-def optimize_shipped(name: str, out) -> tuple[int, dict]:
+def optimize_shipped(name: str, out, *flags: str) -> tuple[int, dict]:
     """Run `gaitopt optimize` on a shipped problem: exit code and summary.json."""
-    code = main(["optimize", str(PROBLEMS / name), "--out", str(out), "--quiet"])
+    code = main(["optimize", str(PROBLEMS / name), "--out", str(out), "--quiet", *flags])
     return code, json.loads((out / "summary.json").read_text())
 
 
@@ -118,7 +118,9 @@ def test_max_speed_is_verified_faster_than_the_paper_gait_and_within_limits(max_
 
 @pytest.mark.slow
 def test_min_peak_moment_meets_the_speed_with_a_lower_peak(tmp_path):
-    code, summary = optimize_shipped("min_peak_moment.yaml", tmp_path / "out")
+    """(race.gif not drawn: the max_speed fixture's test checks it is made.)"""
+    code, summary = optimize_shipped("min_peak_moment.yaml", tmp_path / "out",
+                                     "--no-animation")
     assert code == 0, summary["verification"]["failures"]
     comp = summary["comparison"]
     target = yaml.safe_load((PROBLEMS / "min_peak_moment.yaml").read_text())["optimize"][
@@ -136,7 +138,7 @@ def test_unreachable_speed_fails_cleanly_with_exit_1(tmp_path, capsys):
     path = tmp_path / "fast.yaml"
     path.write_text(yaml.safe_dump(raw))
     out = tmp_path / "out"
-    code = main(["optimize", str(path), "--out", str(out), "--quiet"])
+    code = main(["optimize", str(path), "--out", str(out), "--quiet", "--no-animation"])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 1
     assert len(err) == 1 and "Traceback" not in err[0]
@@ -290,8 +292,13 @@ def test_transient_closed_form_rise_and_integrated_oscillators_agree():
 
 @pytest.mark.slow
 def test_shipped_transient_problem_is_verified(tmp_path):
-    code, summary = optimize_shipped("max_speed_from_rest.yaml", tmp_path / "out")
+    """Run with --no-animation, which leaves race.gif out (a transient optimum always has
+    one otherwise: its orbit starts from rest) and the report without it."""
+    out = tmp_path / "out"
+    code, summary = optimize_shipped("max_speed_from_rest.yaml", out, "--no-animation")
     assert code == 0, summary["verification"]["failures"]
+    assert not (out / "race.gif").exists() and (out / "overlay.png").stat().st_size > 0
+    assert "race.gif" not in (out / "report.md").read_text()
     comp = summary["comparison"]
     assert comp["optimised"]["forward_speed"] > comp["paper_gait"]["forward_speed"]
     # level_window: Z(end) = Z(window start) holds at the NLP's nodes; the CVODES re-simulation
