@@ -10,6 +10,7 @@ process, and the test reads the child's exit code and output.
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import signal
@@ -303,6 +304,7 @@ def test_cache_info_and_clear_touch_only_gaitopts_files(cache, capsys, monkeypat
     bad.write_bytes(b"")                                          # a bad entry
     (cache / "gaitopt_ode_0123456789abcdef.so").write_bytes(b"old")   # gaitopt <= 0.1 entry
     (cache / "tmpab_cd123.so.part").write_bytes(b"partial")         # its interrupted build
+    (cache / f".gaitopt-gaitopt_ode-{'a' * 16}.lock").write_bytes(b"")  # a killed compile's
     mine = {"notes.txt": b"keep me", "mylib.so": b"\x7fELF mine", "gaitopt.so": b"mine too"}
     for name, data in mine.items():
         (cache / name).write_bytes(data)
@@ -312,10 +314,10 @@ def test_cache_info_and_clear_touch_only_gaitopts_files(cache, capsys, monkeypat
     assert f"folder: {cache}" in out
     assert "entries: 1 (gaitopt_other 1)" in out or "entries: 1 (gaitopt_tiny 1)" in out
     assert "bad entries: 1" in out and bad.name in out and "empty" in out
-    assert "stale files (older gaitopt versions, interrupted builds): 2" in out
+    assert "stale files (older gaitopt versions, interrupted builds): 3" in out
     assert "other files (not gaitopt's, left alone): 4" in out
     assert main(["cache", "clear"]) == 0
-    assert "removed 4 files" in capsys.readouterr().out
+    assert "removed 5 files" in capsys.readouterr().out
     assert sorted(p.name for p in cache.iterdir()) == sorted([*mine, "sub"])
     for name, data in mine.items():
         assert (cache / name).read_bytes() == data
@@ -366,3 +368,96 @@ def test_an_aborted_batch_starts_no_compiler_after_the_abort(tmp_path, monkeypat
     time.sleep(0.5)
     assert log.read_text().count("call") == 1         # and no queued unit started one
     assert not any(p.name.endswith(".part") for p in (tmp_path / "cache").iterdir())
+
+
+SHARED_CHILD = textwrap.dedent("""
+    import json
+    import casadi as ca
+    from gaitopt.codegen import STATS, compiled
+    x = ca.SX.sym("x", 3)
+    g = compiled(ca.Function("gaitopt_shared", [x], [ca.sin(x) * x[0]]))
+    print(json.dumps({"compiled": g.class_name() == "External", "value": float(g(0.5)[0]),
+                      "built": STATS.compiled, "waited": STATS.waited}))
+""")
+
+
+def test_two_processes_never_compile_the_same_entry_at_once(tmp_path):
+    """Two processes need the same new entry of one cache (two sweep workers, two test
+    workers on a cold cache): the second, started once the first's compiler runs (the first
+    holds the entry's lock by then), compiles nothing; it waits and loads the first's
+    library. The compiler is gcc behind a script that logs each call and sleeps 4 s first,
+    so the second asks while the first compiles (its start-up takes 1-3 s); the lock file
+    is gone afterwards."""
+    gcc = shutil.which("gcc") or shutil.which("cc")
+    if gcc is None:
+        pytest.skip("no C compiler")
+    log, cc, folder = tmp_path / "calls.log", tmp_path / "slowcc", tmp_path / "cache"
+    cc.write_text(f'#!/bin/sh\necho "$*" >> {log}\nsleep 4\nexec {gcc} "$@"\n')
+    cc.chmod(0o755)
+    env = {**os.environ, "GAITOPT_CACHE": str(folder), "PYTHONPATH": str(ROOT), "CC": str(cc)}
+
+    def start() -> subprocess.Popen:
+        return subprocess.Popen([sys.executable, "-c", SHARED_CHILD], stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True, env=env)
+
+    first = start()
+    deadline = time.monotonic() + 60
+    while not log.exists():
+        assert time.monotonic() < deadline and first.poll() is None, "no compiler started"
+        time.sleep(0.02)
+    second = start()
+    got = []
+    for proc in (first, second):
+        out, err = proc.communicate(timeout=120)
+        assert proc.returncode == 0, err[-2000:]
+        got.append(json.loads(out.strip().splitlines()[-1]))
+    value = math.sin(0.5) * 0.5
+    assert got[0] == {"compiled": True, "value": pytest.approx(value), "built": 1, "waited": 0}
+    assert got[1] == {"compiled": True, "value": pytest.approx(value), "built": 0, "waited": 1}
+    calls = log.read_text().splitlines()
+    assert sum(" -c " in c for c in calls) == 1 and sum("-shared" in c for c in calls) == 1
+    assert [p.suffix for p in folder.iterdir()] == [".so"]
+
+
+def test_a_lock_is_refused_while_held_and_a_removed_file_never_counts(tmp_path, monkeypatch):
+    """The entry lock itself: a second holder is refused while the first holds it (another
+    process's lock: False; this process's own: None), free again once released (its file
+    removed); a lock taken on a file that its holder removed meanwhile does not count."""
+    import fcntl
+
+    from gaitopt.codegen.cache import EntryLock
+
+    first, again = EntryLock(tmp_path, "gaitopt_f", "0" * 16), EntryLock(tmp_path, "gaitopt_f",
+                                                                        "0" * 16)
+    assert first.acquire() is True and first.path.is_file()
+    assert again.acquire() is None                       # held by this process
+    first.release()
+    assert not first.path.exists()
+    holder = subprocess.Popen([sys.executable, "-c", textwrap.dedent(f"""
+        import fcntl, os, sys
+        fd = os.open({str(first.path)!r}, os.O_CREAT | os.O_RDWR, 0o600)
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        print("held", flush=True)
+        sys.stdin.read()
+    """)], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        assert again.acquire() is False                  # another process holds it
+    finally:
+        holder.stdin.close()
+        holder.wait(timeout=30)
+    assert again.acquire() is True                       # its holder is gone: free
+    again.release()
+    # a file locked after its holder removed it (the race of removing lock files)
+    stale = EntryLock(tmp_path, "gaitopt_f", "1" * 16)
+    real_flock = fcntl.flock
+
+    def remove_then_lock(fd, op):
+        stale.path.unlink()
+        return real_flock(fd, op)
+
+    monkeypatch.setattr(fcntl, "flock", remove_then_lock)
+    assert stale.acquire() is False
+    monkeypatch.setattr(fcntl, "flock", real_flock)
+    assert stale.acquire() is True and stale.path.is_file()
+    stale.release()

@@ -35,9 +35,9 @@ from typing import Callable, Sequence
 import casadi as ca
 import numpy as np
 
-from .cache import (LOCK, STATS, UMASK, CacheUnusable, Shape, candidates, discard, entry_key,
-                    entry_problem, load_checked, marker, normal_signature, sha256_of,
-                    signature_of, usable_folder, warn_once)
+from .cache import (LOCK, STATS, UMASK, CacheUnusable, EntryLock, Shape, candidates, discard,
+                    entry_key, entry_problem, load_checked, marker, normal_signature,
+                    sha256_of, signature_of, usable_folder, warn_once)
 from .split import split_source
 
 
@@ -152,9 +152,11 @@ class Batch:
 
     On entry, cached entries are loaded and the sources of the others are generated (in this
     thread: CasADi's objects are not thread-safe) and handed to up to ``jobs`` gcc processes;
-    :meth:`result` waits for them. Leaving the block early (an exception, an interrupt) stops
-    every gcc still running, with its whole process group, and removes their ``.part`` and
-    temporary files.
+    :meth:`result` waits for them. An entry another process is compiling (its
+    :class:`~gaitopt.codegen.cache.EntryLock` taken) is not compiled again: :meth:`result`
+    waits for it once this batch's own compiles are done, and loads it. Leaving the block
+    early (an exception, an interrupt) stops every gcc still running, with its whole process
+    group, and removes their ``.part``, lock and temporary files.
     """
 
     def __init__(self, requests: Sequence[Request], jobs: int = 2):
@@ -162,6 +164,10 @@ class Batch:
         self.made: dict[int, ca.Function] = {}
         self.out: list[ca.Function | None] = [None] * len(self.requests)
         self.builds: list[tuple[int, str, _Build]] = []
+        self.waiting: list[tuple[int, str]] = []      # compiled by another process
+        self.locks: list[EntryLock] = []
+        self.folder: Path | None = None
+        self.cc: list[str] = []
         self.pool: ThreadPoolExecutor | None = None
         self.done = False
         self.stop = threading.Event()     # set on an abort: no compiler starts after it
@@ -178,7 +184,7 @@ class Batch:
     @property
     def compiling(self) -> bool:
         """Whether anything is being compiled (else :meth:`result` returns at once)."""
-        return bool(self.builds)
+        return bool(self.builds or self.waiting)
 
     def __enter__(self) -> "Batch":
         try:
@@ -200,12 +206,7 @@ class Batch:
             folder = usable_folder(create=False)
             for i, req in enumerate(self.requests):
                 key = entry_key(req.key_text, cc, req.flags)
-                for path in candidates(folder, req.name, key):
-                    self.out[i] = load_checked(path, req.name, key, req.signature)
-                    if self.out[i] is not None:
-                        STATS.loaded += 1
-                        break
-                if self.out[i] is None:
+                if not self._load(folder, i, key):
                     todo.append((i, key))
             if todo:
                 folder = usable_folder(create=True)
@@ -214,24 +215,80 @@ class Batch:
             self.out = [fun if fun is not None else self.fallback(i)
                         for i, fun in enumerate(self.out)]
             return
-        if todo:
-            self.pool = ThreadPoolExecutor(max_workers=self.jobs)
+        self.folder, self.cc = folder, cc
         for i, key in todo:             # sources built here, in turn, while gcc runs
-            build = _Build(folder, self.requests[i].name, key, cc, self.requests[i].flags,
-                           self.stop)
-            self.builds.append((i, key, build))
-            build.start(self.pool, lambda i=i: c_source(self.fallback(i)))
+            if not self._begin(i, key):
+                self.waiting.append((i, key))
+
+    def _load(self, folder: Path, i: int, key: str) -> bool:
+        """Load request ``i``'s entry if a good one is cached: whether it was."""
+        req = self.requests[i]
+        for path in candidates(folder, req.name, key):
+            self.out[i] = load_checked(path, req.name, key, req.signature)
+            if self.out[i] is not None:
+                with LOCK:
+                    STATS.loaded += 1
+                return True
+        return False
+
+    def _begin(self, i: int, key: str) -> bool:
+        """Start compiling request ``i`` unless another process holds its entry's lock
+        (False: wait for it); loaded instead if that process committed it meanwhile."""
+        req = self.requests[i]
+        lock = EntryLock(self.folder, req.name, key)
+        try:
+            held = lock.acquire()
+        except OSError:
+            held = None            # no lock to be had: _Build reports why it cannot write
+        if held is False:
+            return False
+        if held:
+            self.locks.append(lock)
+            if self._load(self.folder, i, key):       # committed by its holder since
+                lock.release()
+                return True
+        if self.pool is None:
+            self.pool = ThreadPoolExecutor(max_workers=self.jobs)
+        build = _Build(self.folder, req.name, key, self.cc, req.flags, self.stop)
+        self.builds.append((i, key, build))
+        build.start(self.pool, lambda i=i: c_source(self.fallback(i)))
+        return True
+
+    def _await_others(self) -> None:
+        """Poll the entries other processes are compiling: each is loaded once committed,
+        or compiled here once its lock is free and no entry came (its holder failed)."""
+        while self.waiting and not self.builds:
+            still = []
+            for i, key in self.waiting:
+                if self._load(self.folder, i, key):
+                    with LOCK:
+                        STATS.waited += 1
+                elif not self._begin(i, key):
+                    still.append((i, key))
+            self.waiting = still
+            if still and not self.builds:
+                time.sleep(0.05)
 
     def result(self) -> list[ca.Function]:
         """Wait for the compiles; the functions, in the order requested."""
         if self.done:
             return list(self.out)
         try:
-            results = [(i, key, build.finish()) for i, key, build in self.builds]
+            while True:
+                self._adopt([(i, key, build.finish()) for i, key, build in self.builds])
+                if not self.waiting:
+                    break
+                self._await_others()      # (no lock held meanwhile: no process waits on us)
         except BaseException:
             self._abort()
             raise
+        self.done = True
+        return list(self.out)
+
+    def _adopt(self, results: list[tuple[int, str, Path | Exception]]) -> None:
+        """The finished builds' libraries checked and loaded (else the fallback)."""
         self._close()
+        self.builds = []
         for i, key, result in results:
             req = self.requests[i]
             if isinstance(result, Path):
@@ -250,8 +307,6 @@ class Batch:
                 warn_once("failed", f"{result}; using uncompiled functions (slower)")
             if self.out[i] is None:
                 self.out[i] = self.fallback(i)
-        self.done = True
-        return list(self.out)
 
     def _close(self, cancel: bool = False) -> None:
         if self.pool is not None:
@@ -259,6 +314,9 @@ class Batch:
             self.pool = None
         for _, _, build in self.builds:
             build.cleanup()
+        for lock in self.locks:        # after the commits (cleanup), so a waiter finds them
+            lock.release()
+        self.locks = []
 
     def _abort(self) -> None:
         # The stop flag first (under the lock _run registers compilers with), then the kill:

@@ -21,13 +21,22 @@ A loaded library is code run in this process, and a damaged one crashes it (a tr
   uncompiled functions are used, with a warning naming the fix; no private temporary cache,
   which would leave compiled code behind in a shared temporary folder after a kill).
 
+- **one compiler per entry**: a process about to compile an entry first takes its lock
+  (:class:`EntryLock`, ``flock`` on ``.gaitopt-<name>-<key>.lock``, released and removed
+  when the entry is committed or the build abandoned); a process that finds the lock taken
+  compiles its other entries, then waits for the holder and loads the holder's entry (or
+  compiles it itself if the holder failed). So two workers starting on a cold cache (a
+  ``--jobs 2`` sweep, the test suite's processes) never run gcc for the same entry at once.
+  The kernel drops a lock with its process, so a killed holder blocks nobody.
+
 :func:`cache_info` and :func:`clear_cache` back ``gaitopt cache info|clear``; clearing removes
-only gaitopt's own files (entries, their ``.part`` files and the entries of earlier gaitopt
-versions), never anything else in the folder.
+only gaitopt's own files (entries, their ``.part`` and ``.lock`` files and the entries of
+earlier gaitopt versions), never anything else in the folder.
 """
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import os
 import re
@@ -48,6 +57,9 @@ ENTRY = re.compile(r"^gaitopt-(?P<name>[A-Za-z][A-Za-z0-9_]*)-(?P<key>[0-9a-f]{1
 
 
 PART = re.compile(r"^\.gaitopt-[A-Za-z][A-Za-z0-9_]*-[0-9a-f]{16}-\d+-[0-9a-z_]+\.so\.part$")
+
+
+LOCKFILE = re.compile(r"^\.gaitopt-[A-Za-z][A-Za-z0-9_]*-[0-9a-f]{16}\.lock$")
 
 
 # files of gaitopt versions before FORMAT 2 (unchecked entries and mkstemp's .part files)
@@ -73,6 +85,7 @@ class CompileStats:
     compile_seconds: float = 0.0
     loaded: int = 0
     rebuilt_bad: int = 0
+    waited: int = 0           # entries another process was compiling: waited for, loaded
 
 
 STATS = CompileStats()
@@ -258,6 +271,67 @@ def warn_once(cause: str, message: str) -> None:
     warnings.warn(message, CacheWarning, stacklevel=4)
 
 
+# --------------------------------------------------------------------------- one compiler
+class EntryLock:
+    """The right to compile one entry (``name``, ``key``) into ``folder``: an exclusive
+    ``flock`` on ``.gaitopt-<name>-<key>.lock``, never waited for while held (see
+    :meth:`acquire`), released by :meth:`release`, which removes the file.
+
+    Removing a lock file races with a process that opened it just before: that process may
+    then hold a lock on a file no longer in the folder. So :meth:`acquire` succeeds only if,
+    once locked, the path still names the file it locked; otherwise it lets go and reports
+    the lock as taken (the caller tries again).
+    """
+
+    HELD: set[Path] = set()       # the lock files this process holds (under LOCK)
+
+    def __init__(self, folder: Path, name: str, key: str):
+        self.path = folder / f".gaitopt-{name}-{key}.lock"
+        self.fd: int | None = None
+
+    def acquire(self) -> bool | None:
+        """Take the lock if nobody holds it, without waiting: True if now held, False if
+        another process holds it, None if this process does (another batch of its own:
+        waiting for it could wait for ourselves, so the caller compiles without the lock,
+        as before locks existed). An ``OSError`` (a folder we cannot write) propagates."""
+        if self.fd is not None:
+            return True
+        with LOCK:
+            if self.path in EntryLock.HELD:
+                return None
+        fd = os.open(self.path, os.O_CREAT | os.O_RDWR, 0o600)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            return False
+        try:
+            same = os.stat(self.path).st_ino == os.fstat(fd).st_ino
+        except FileNotFoundError:
+            same = False
+        if not same:              # released and removed by its holder meanwhile
+            os.close(fd)
+            return False
+        self.fd = fd
+        with LOCK:
+            EntryLock.HELD.add(self.path)
+        return True
+
+    def release(self) -> None:
+        """Let go of the lock (if held) and remove its file: remove first, then unlock,
+        so that nobody can lock the file once it has left the folder and think it valid."""
+        if self.fd is None:
+            return
+        try:
+            self.path.unlink()
+        except OSError:
+            pass
+        os.close(self.fd)
+        self.fd = None
+        with LOCK:
+            EntryLock.HELD.discard(self.path)
+
+
 # --------------------------------------------------------------------------- info and clear
 @dataclass(frozen=True)
 class CacheInfo:
@@ -276,7 +350,8 @@ class CacheInfo:
     bad : tuple of (str, str)
         Entries that fail their check: (file name, why); rebuilt when next needed.
     stale : tuple of str
-        Files of earlier gaitopt versions (never loaded now) and leftover ``.part`` files.
+        Files of earlier gaitopt versions (never loaded now) and leftover ``.part`` and
+        ``.lock`` files (a lock file is also there while a compile runs).
     other : int
         Files that are not gaitopt's (left alone by ``clear``).
     """
@@ -301,7 +376,7 @@ def _own_files(folder: Path) -> tuple[list[Path], list[Path], int]:
     for path in sorted(folder.iterdir()):
         if ENTRY.match(path.name):
             entries.append(path)
-        elif PART.match(path.name) or LEGACY.match(path.name):
+        elif PART.match(path.name) or LOCKFILE.match(path.name) or LEGACY.match(path.name):
             stale.append(path)
         else:
             other += 1
