@@ -130,10 +130,12 @@ def test_min_peak_moment_meets_the_speed_with_a_lower_peak(tmp_path):
 
 
 def test_unreachable_speed_fails_cleanly_with_exit_1(tmp_path, capsys):
+    """The solver's failure path, not its search: IPOPT ends at max_iter (measured: at 150
+    iterations as at 40, Maximum_Iterations_Exceeded; 40 cost 1.4 s of CPU, 150 7.5 s)."""
     raw = yaml.safe_load((PROBLEMS / "min_peak_moment.yaml").read_text())
     raw["optimize"]["min_speed"] = 5.0                  # m/s: far beyond the servos
     raw["optimize"]["transcription"] = {"intervals": 12, "substeps": 1}
-    raw["optimize"]["solver"] = {"max_iter": 150}
+    raw["optimize"]["solver"] = {"max_iter": 40}
     raw["robot"] = str((PROBLEMS / raw["robot"]).resolve())
     path = tmp_path / "fast.yaml"
     path.write_text(yaml.safe_dump(raw))
