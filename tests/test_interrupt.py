@@ -180,12 +180,16 @@ class Lane:
     def out(self) -> list[str]:
         return [*self.argv, "--out", "out"]
 
-    def prepare(self) -> None:
-        """The earlier result, and the job's running time from a second, warm run: the first
-        may compile for this shape (a cold cache), which would put most random moments after
-        a warm try has already finished."""
+    def warm(self) -> None:
+        """A first run, which may compile for this shape (a cold cache): timed, it would put
+        most random moments after a warm try has already finished. One lane's does for all
+        (they share the compile cache)."""
         warm = run(self.out(), self.folder)
         assert warm.code in (0, 1), warm.stderr            # (optimize: 1 = not verified)
+
+    def prepare(self) -> None:
+        """The earlier result, and the job's running time from a warm run (after
+        :meth:`warm` of one lane)."""
         start = time.monotonic()
         first = run(self.out(), self.folder)
         self.duration = time.monotonic() - start
@@ -241,6 +245,7 @@ def test_interrupts_at_random_moments_are_clean(job, tmp_path):
         lanes.append(Lane(folder, argv + (["--no-animation"] if job == "optimize" and k
                                           else [])))
     rng = random.Random(f"{SEED}-{job}")
+    lanes[0].warm()
     threads = [threading.Thread(target=lane.prepare) for lane in lanes]
     for t in threads:
         t.start()
