@@ -26,6 +26,7 @@ import matplotlib
 import pytest
 import yaml
 
+from gaitopt.cli import main
 from gaitopt.dotted import deep_merge
 
 matplotlib.use("Agg")
@@ -60,6 +61,23 @@ def pytest_collection_modifyitems(config, items):
                         if module is not None and hasattr(module, name))
         if shared and item.get_closest_marker("xdist_group") is None:
             item.add_marker(pytest.mark.xdist_group(f"{module.__name__}:{shared[0]}"))
+
+
+@pytest.fixture(scope="session")
+def short_simulation(tmp_path_factory) -> Path:
+    """A result folder of ``gaitopt simulate`` on the Fig. 5 problem cut to 1 s (> 1.5 cycles
+    at 1.65 Hz: the body moves visibly; one cycle averaged), for the tests that animate or
+    refuse to animate one (tests/test_cli_animate.py, tests/test_output.py): one run per
+    process. A test may add an animation to it, never change what simulate wrote."""
+    tmp = tmp_path_factory.mktemp("short_simulation")
+    raw = yaml.safe_load((PROBLEMS / "paper_fig5.yaml").read_text())
+    raw["robot"] = str(PROBLEMS / raw["robot"])
+    raw["simulation"].update(duration=1.0, average_cycles=1)
+    problem = tmp / "short.yaml"
+    problem.write_text(yaml.safe_dump(raw))
+    out = tmp / "result"
+    assert main(["simulate", str(problem), "--out", str(out), "--quiet"]) == 0
+    return out
 
 
 @pytest.fixture

@@ -6,31 +6,19 @@ import json
 
 import numpy as np
 import pytest
-import yaml
 from PIL import Image
 
 from gaitopt.cli import main
 from gaitopt.output import MANIFEST, read_manifest
 from gaitopt.report.animation import MOTION_FILE, load_motion
 
-from .conftest import PROBLEMS, error_line
-
-DURATION = 1.0       # s: > 1.5 cycles at 1.65 Hz, enough for the body to move visibly
-
+from .conftest import error_line
 
 @pytest.fixture(scope="module")
-def result_dir(tmp_path_factory):
-    """A result folder of a short `gaitopt simulate` run of the shipped Fig. 5 problem."""
-    tmp = tmp_path_factory.mktemp("animate")
-    raw = yaml.safe_load((PROBLEMS / "paper_fig5.yaml").read_text())
-    raw["robot"] = str(PROBLEMS / raw["robot"])
-    raw["simulation"]["duration"] = DURATION
-    raw["simulation"]["average_cycles"] = 1
-    problem = tmp / "short.yaml"
-    problem.write_text(yaml.safe_dump(raw))
-    out = tmp / "result"
-    assert main(["simulate", str(problem), "--out", str(out), "--quiet"]) == 0
-    return out
+def result_dir(short_simulation):
+    """A result folder of a short `gaitopt simulate` run of the shipped Fig. 5 problem
+    (tests/conftest.py)."""
+    return short_simulation
 
 
 def test_simulate_saves_the_drawing_data(result_dir):

@@ -339,12 +339,9 @@ def test_write_robot_replaces_only_a_file_calibrate_wrote(tmp_path, capsys, no_w
 
 
 @pytest.fixture(scope="module")
-def result_dir(tmp_path_factory):
-    """A gaitopt simulate result of the short problem, for animate."""
-    tmp = tmp_path_factory.mktemp("output_animate")
-    out = tmp / "result"
-    assert main(["simulate", str(short_problem(tmp)), "--out", str(out), "--quiet"]) == 0
-    return out
+def result_dir(short_simulation):
+    """A gaitopt simulate result of the short problem, for animate (tests/conftest.py)."""
+    return short_simulation
 
 
 @pytest.mark.parametrize("argv, expect", [
