@@ -12,7 +12,8 @@ result complete (counted as "completed"; most tries must be real interrupts).
 Moments: 7 of each job's 10 tries are uniform over the job's running time (fixed seed), 3
 come the moment its scratch folder holds its first result file (while writing). SIGINT and
 SIGTERM alternate. The tries of simulate and optimize run in two lanes at once, each with its
-own output folder and earlier result (a sweep, with two worker processes, in one). Tiny
+own output folder and earlier result (a sweep, with two worker processes, in one); optimize's
+second lane runs with ``--no-animation``, so that its tries fall on the rest of the run. Tiny
 problems (1 s simulations, K = 10) keep each run to a few seconds; the file took 3.5 min on
 the shared 2 cores at a load average of 4.7 (README, Tests).
 """
@@ -179,12 +180,16 @@ class Lane:
     def out(self) -> list[str]:
         return [*self.argv, "--out", "out"]
 
-    def prepare(self) -> None:
-        """The earlier result, and the job's running time from a second, warm run: the first
-        may compile for this shape (a cold cache), which would put most random moments after
-        a warm try has already finished."""
+    def warm(self) -> None:
+        """A first run, which may compile for this shape (a cold cache): timed, it would put
+        most random moments after a warm try has already finished. One lane's does for all
+        (they share the compile cache)."""
         warm = run(self.out(), self.folder)
         assert warm.code in (0, 1), warm.stderr            # (optimize: 1 = not verified)
+
+    def prepare(self) -> None:
+        """The earlier result, and the job's running time from a warm run (after
+        :meth:`warm` of one lane)."""
         start = time.monotonic()
         first = run(self.out(), self.folder)
         self.duration = time.monotonic() - start
@@ -235,8 +240,12 @@ def test_interrupts_at_random_moments_are_clean(job, tmp_path):
         folder = tmp_path / f"lane{k}"
         folder.mkdir()
         (folder / f"{job}.yaml").write_bytes((tmp_path / f"{job}.yaml").read_bytes())
-        lanes.append(Lane(folder, argv))
+        # optimize's second lane without race.gif (--no-animation): the first lane's tries
+        # still fall on drawing it, the second's on the rest of the run, at half the cost
+        lanes.append(Lane(folder, argv + (["--no-animation"] if job == "optimize" and k
+                                          else [])))
     rng = random.Random(f"{SEED}-{job}")
+    lanes[0].warm()
     threads = [threading.Thread(target=lane.prepare) for lane in lanes]
     for t in threads:
         t.start()

@@ -82,9 +82,9 @@ def test_verification_flags_a_too_coarse_integrator():
     assert any("node_deviation" in f or "objective" in f for f in result.verification.failures)
 
 
-def optimize_shipped(name: str, out) -> tuple[int, dict]:
+def optimize_shipped(name: str, out, *flags: str) -> tuple[int, dict]:
     """Run `gaitopt optimize` on a shipped problem: exit code and summary.json."""
-    code = main(["optimize", str(PROBLEMS / name), "--out", str(out), "--quiet"])
+    code = main(["optimize", str(PROBLEMS / name), "--out", str(out), "--quiet", *flags])
     return code, json.loads((out / "summary.json").read_text())
 
 
@@ -118,7 +118,9 @@ def test_max_speed_is_verified_faster_than_the_paper_gait_and_within_limits(max_
 
 @pytest.mark.slow
 def test_min_peak_moment_meets_the_speed_with_a_lower_peak(tmp_path):
-    code, summary = optimize_shipped("min_peak_moment.yaml", tmp_path / "out")
+    """(race.gif not drawn: the max_speed fixture's test checks it is made.)"""
+    code, summary = optimize_shipped("min_peak_moment.yaml", tmp_path / "out",
+                                     "--no-animation")
     assert code == 0, summary["verification"]["failures"]
     comp = summary["comparison"]
     target = yaml.safe_load((PROBLEMS / "min_peak_moment.yaml").read_text())["optimize"][
@@ -128,15 +130,17 @@ def test_min_peak_moment_meets_the_speed_with_a_lower_peak(tmp_path):
 
 
 def test_unreachable_speed_fails_cleanly_with_exit_1(tmp_path, capsys):
+    """The solver's failure path, not its search: IPOPT ends at max_iter (measured: at 150
+    iterations as at 40, Maximum_Iterations_Exceeded; 40 cost 1.4 s of CPU, 150 7.5 s)."""
     raw = yaml.safe_load((PROBLEMS / "min_peak_moment.yaml").read_text())
     raw["optimize"]["min_speed"] = 5.0                  # m/s: far beyond the servos
     raw["optimize"]["transcription"] = {"intervals": 12, "substeps": 1}
-    raw["optimize"]["solver"] = {"max_iter": 150}
+    raw["optimize"]["solver"] = {"max_iter": 40}
     raw["robot"] = str((PROBLEMS / raw["robot"]).resolve())
     path = tmp_path / "fast.yaml"
     path.write_text(yaml.safe_dump(raw))
     out = tmp_path / "out"
-    code = main(["optimize", str(path), "--out", str(out), "--quiet"])
+    code = main(["optimize", str(path), "--out", str(out), "--quiet", "--no-animation"])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 1
     assert len(err) == 1 and "Traceback" not in err[0]
@@ -203,11 +207,14 @@ def test_the_driver_refuses_a_study_it_would_ignore(section, monkeypatch):
 def test_closed_form_and_integrated_cpg_transcriptions_agree():
     """Two transcriptions of the same periodic problem: the CPG's closed-form limit cycle
     against its ODE integrated at the nodes. Same RK4 grid, so the optima agree to the
-    solver tolerance plus RK4's error on the oscillators' phases (~1e-6 at h = T/40)."""
+    solver tolerance plus RK4's error on the oscillators' phases (~1e-6 at h = T/40).
+    NLP against NLP: no refinement (a re-solve of each under limits backed off by its own
+    violations between the nodes would compare two back-offs, and doubled the integrated
+    transcription's uncompiled solve: 30 s of CPU against 15 s); measured agreement 4e-12."""
     # the wave's shape fixed: with free lags the NLP has several local optima within 0.1 %
     opt = {"transcription": {"intervals": 40, "substeps": 1},
            "variables": {"phase_lags": {"fixed": True}, "fin_phase": {"fixed": True}},
-           "verification": {"settle_cycles": 0}}
+           "verification": {"settle_cycles": 0, "max_refinements": 0}}
     a = run(make_problem("max_speed.yaml", optimize={**opt, "transcription": {
         **opt["transcription"], "cpg": "closed_form"}}))
     b = run(make_problem("max_speed.yaml", optimize={**opt, "transcription": {
@@ -290,8 +297,13 @@ def test_transient_closed_form_rise_and_integrated_oscillators_agree():
 
 @pytest.mark.slow
 def test_shipped_transient_problem_is_verified(tmp_path):
-    code, summary = optimize_shipped("max_speed_from_rest.yaml", tmp_path / "out")
+    """Run with --no-animation, which leaves race.gif out (a transient optimum always has
+    one otherwise: its orbit starts from rest) and the report without it."""
+    out = tmp_path / "out"
+    code, summary = optimize_shipped("max_speed_from_rest.yaml", out, "--no-animation")
     assert code == 0, summary["verification"]["failures"]
+    assert not (out / "race.gif").exists() and (out / "overlay.png").stat().st_size > 0
+    assert "race.gif" not in (out / "report.md").read_text()
     comp = summary["comparison"]
     assert comp["optimised"]["forward_speed"] > comp["paper_gait"]["forward_speed"]
     # level_window: Z(end) = Z(window start) holds at the NLP's nodes; the CVODES re-simulation
