@@ -113,3 +113,15 @@ def test_small_functions_are_not_split():
     x = ca.SX.sym("x", 3)
     source = codegen.c_source(ca.Function("gaitopt_small", [x], [ca.sin(x)]))
     assert codegen.split_source(source) == [source]
+
+
+def test_the_split_layout_is_part_of_the_key(tmp_path, monkeypatch):
+    """Cutting the source differently changes the compiled code, so it changes the key: an
+    entry built under one layout is not found under another (and is rebuilt)."""
+    monkeypatch.setenv("GAITOPT_CACHE", str(tmp_path / "cache"))
+    x = ca.SX.sym("x", 3)
+    request = codegen.request_for(ca.Function("gaitopt_layout", [x], [ca.sin(x)]))
+    codegen.compiled_all([request])
+    assert codegen.missing([request]) == []
+    monkeypatch.setattr(build, "LAYOUT", build.LAYOUT + " (another)")
+    assert codegen.missing([request]) == [request]

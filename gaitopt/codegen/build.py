@@ -38,7 +38,7 @@ import numpy as np
 from .cache import (LOCK, STATS, UMASK, CacheUnusable, Shape, candidates, discard, entry_key,
                     entry_problem, load_checked, marker, normal_signature, sha256_of,
                     signature_of, usable_folder, warn_once)
-from .split import split_source
+from .split import LAYOUT, split_source
 
 
 # --------------------------------------------------------------------------- the compiler
@@ -134,7 +134,7 @@ def missing(requests: Sequence[Request]) -> list[Request]:
         folder = usable_folder(create=False)
         return [req for req in requests
                 if not any(entry_problem(p, req.name, k) is None
-                           for k in [entry_key(req.key_text, cc, req.flags)]
+                           for k in [entry_key(req.key_text, cc, req.flags, LAYOUT)]
                            for p in candidates(folder, req.name, k))]
     except CacheUnusable:
         return []
@@ -199,7 +199,7 @@ class Batch:
         try:
             folder = usable_folder(create=False)
             for i, req in enumerate(self.requests):
-                key = entry_key(req.key_text, cc, req.flags)
+                key = entry_key(req.key_text, cc, req.flags, LAYOUT)
                 for path in candidates(folder, req.name, key):
                     self.out[i] = load_checked(path, req.name, key, req.signature)
                     if self.out[i] is not None:

@@ -5,7 +5,8 @@ A loaded library is code run in this process, and a damaged one crashes it (a tr
 ``.so`` raises SIGBUS when it is mapped). So an entry is never loaded unchecked:
 
 - **entry** ``gaitopt-<name>-<key>-<digest>.so``: ``key`` hashes what determines the code
-  (the caller's key text, the compiler command and flags, CasADi's version, :data:`FORMAT`);
+  (the caller's key text, the compiler command and flags, the source's split layout,
+  CasADi's version, :data:`FORMAT`);
   ``digest`` is the first 32 hex digits of the file's own sha256. The builder
   (:mod:`gaitopt.codegen.build`) links it to a unique hidden ``.part`` beside it, flushes,
   hashes and renames it into place: one atomic step, so a reader sees a whole entry or none,
@@ -131,9 +132,10 @@ def usable_folder(create: bool) -> Path:
 
 
 # --------------------------------------------------------------------------- entries
-def entry_key(key_text: str, cc: list[str], flags: str) -> str:
-    """The 16 hex digits naming what determines an entry's code."""
-    text = "\0".join([FORMAT, key_text, " ".join(cc), flags, ca.__version__])
+def entry_key(key_text: str, cc: list[str], flags: str, layout: str = "") -> str:
+    """The 16 hex digits naming what determines an entry's code (``layout``: how the builder
+    cuts the source into functions and files, :data:`gaitopt.codegen.split.LAYOUT`)."""
+    text = "\0".join([FORMAT, key_text, " ".join(cc), flags, layout, ca.__version__])
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 

@@ -12,9 +12,16 @@ import re
 
 # Measured on a stage Hessian of 66k operations (4 links, machine load 4-6): gcc -O1 took
 # 108 s on the whole function, 12 s of CPU in chunks of 250 statements, whose code ran as fast
-# (44.5 against 45 us an evaluation); chunks of 1000 took 17 s. Files of about UNIT statements
+# (44.5 against 45 us an evaluation); chunks of 1000 took 17 s. On the 8-link stage Hessian
+# (102k operations, -Og, benchmarks/bench_coldstart.py's robot; two files of 12000 statements,
+# the least CPU time of 2-3 interleaved runs at load 7-9) chunks of 100 statements took 1.85-1.92
+# s of gcc against 2.34-2.45 s for 250, and their code ran as fast or faster (110-126 against
+# 120-136 us an evaluation); 50 and 75 were no better than 100. Files of about UNIT statements
 # let two gcc processes share the work; functions below SPLIT_ABOVE statements stay whole.
-CHUNK, UNIT, SPLIT_ABOVE = 250, 12000, 4000
+CHUNK, UNIT, SPLIT_ABOVE = 100, 12000, 4000
+
+# what the splitting does to the code: part of every cache entry's key (the code changes with it)
+LAYOUT = f"split: chunk {CHUNK}, unit {UNIT}, above {SPLIT_ABOVE}"
 
 # CasADi's local variables a0, a0001, ... (no other name in a function body has an 'a'
 # followed by a digit); the statements of a straight-line function body
