@@ -83,14 +83,18 @@ def stage_requests(nlp) -> list[Request]:
     def make_jac() -> ca.Function:
         u, q = ca.SX.sym("u", nu), ca.SX.sym("q", nq)
         out = F(u, q)
-        return ca.Function("gaitopt_stage_jac", [u, q], [out, ca.jacobian(out, u)],
-                           {"cse": True})
+        return ca.Function("gaitopt_stage_jac", [u, q], [out, ca.jacobian(out, u)])
 
     def make_hess() -> ca.Function:
         u, q, lam = ca.SX.sym("u", nu), ca.SX.sym("q", nq), ca.SX.sym("lam", nk)
         H = ca.triu(ca.hessian(ca.dot(lam, F(u, q)), u)[0])
-        return ca.Function("gaitopt_stage_hess", [u, q, lam], [H], {"cse": True})
+        return ca.Function("gaitopt_stage_hess", [u, q, lam], [H])
 
+    # No CasADi CSE on these two (the stage function itself is CSE'd): on the 8-link robot it
+    # took 1.2 s (Hessian) and 0.4 s (Jacobian) against 0.02-0.03 s without (load 7.5), before
+    # gcc could start, to remove 6.7 % and 2.7 % of their operations, which gcc removes as well
+    # (split -Og build of the Hessian: 8.4-8.6 s of gcc without, 8.0-8.5 s with; 111 against
+    # 111-118 us an evaluation; load 7-8). Only the uncompiled fallback runs the few more.
     # -Og: on the split stage Hessian (4 links) a quarter less gcc time than -O1, and code as
     # fast (measured 5.1-5.6 s against 7.2 s of gcc, 28-32 us against 32-35 us an evaluation)
     return [Request("gaitopt_stage_jac", key, make_jac,
