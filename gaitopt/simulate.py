@@ -20,7 +20,7 @@ import casadi as ca
 import numpy as np
 
 from . import __version__, interrupt
-from .codegen import compiled
+from .codegen import compiled, compiled_all, request_for
 from .integrators import rk4_interval
 from .limits import MAX_STEPS_PER_SAMPLE
 from .metrics import (METRICS, Samples, evaluate, peak_abs, peak_servo_usage,
@@ -196,7 +196,17 @@ class Simulator:
         xa = ca.SX.sym("xa", model.n_states + 2)
         aug = ca.Function("gaitopt_ode", [xa, p], [ca.vertcat(model.rhs(xa[:-2], p),
                                                              ca.substitute(quad, x, xa[:-2]))])
-        aug = compiled(aug, flags="-O1") if compile else aug
+        if compile:
+            # the model's outputs too (every run's samples go through them), in the same batch
+            # of compiles: gcc builds the two side by side
+            first = _OUTPUTS.get(id(model), (None,))[0] is not model
+            requests = [request_for(aug, "-O1")]
+            if first:
+                requests.append(request_for(ca.Function("gaitopt_outputs", [x, p], [y],
+                                                        ["x", "p"], ["y"]), "-O1"))
+            aug, *outputs = compiled_all(requests)
+            if first:
+                _OUTPUTS[id(model)] = (model, outputs[0])
         xm, pm = ca.MX.sym("x", model.n_states + 2), ca.MX.sym("p", model.layout.size)
         self._dae = {"x": xm, "p": pm, "ode": aug(xm, pm)}
         self._aug_rhs = aug
@@ -321,8 +331,30 @@ def map_samples(fun: ca.Function, states: np.ndarray, p: np.ndarray) -> np.ndarr
     return out
 
 
+# this process's compiled model outputs: id(model) -> (model, compiled outputs(x, p)); the
+# entry holds the model, so its id is not reused (models are built once per topology)
+_OUTPUTS: dict[int, tuple[SwimmerModel, ca.Function]] = {}
+
+
+def compiled_outputs(model: SwimmerModel) -> ca.Function:
+    """``model.outputs`` compiled to C (cached on disk like the right-hand side; its first
+    :class:`Simulator` compiles both together), or uncompiled where compiling is impossible.
+
+    Why: every simulated run's samples pass through the outputs (torques, powers, energies);
+    in CasADi's virtual machine they took 1.4 s of an 8-link robot's 9.5 s warm optimisation
+    (startup bisection, refinement and verification: 12 runs), about 50 us a sample."""
+    entry = _OUTPUTS.get(id(model))
+    if entry is None or entry[0] is not model:
+        x = ca.SX.sym("x", model.n_states)
+        p = ca.SX.sym("p", model.layout.size)
+        fun = ca.Function("gaitopt_outputs", [x, p], [model.outputs(x, p)], ["x", "p"], ["y"])
+        entry = _OUTPUTS[id(model)] = (model, compiled(fun, flags="-O1"))
+    return entry[1]
+
+
 def evaluate_outputs(model: SwimmerModel, states: np.ndarray, p: np.ndarray) -> dict:
-    y = map_samples(model.outputs, states, p)
+    """The model's outputs at every column of ``states``, by name (:func:`compiled_outputs`)."""
+    y = map_samples(compiled_outputs(model), states, p)
     return {name: y[s] for name, s in model.output_slices().items()}
 
 
