@@ -279,8 +279,9 @@ def shared_simulator(model: SwimmerModel, method: str = "cvodes", rtol: float = 
                      atol: float = 1e-10, rk4_step: float = 2.5e-3) -> Simulator:
     """This process's :class:`Simulator` of ``model`` with these settings, built on first use.
 
-    Building one generates the right-hand side's C source to find its compiled library (about
-    0.08 s for the shipped robot) and each new output grid builds a CVODES integrator; the
+    Building one serialises the right-hand side to find its compiled library (generating its
+    C source for that took about 0.08 s for the shipped robot) and each new output grid
+    builds a CVODES integrator; the
     optimiser's start-up bisection and verification run a dozen simulations of one model,
     so they share one. Models are built once per topology (:func:`build_model`), so the
     model's identity is the key (the entry holds the model: its id is not reused)."""

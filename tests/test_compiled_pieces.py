@@ -125,3 +125,17 @@ def test_the_split_layout_is_part_of_the_key(tmp_path, monkeypatch):
     assert codegen.missing([request]) == []
     monkeypatch.setattr(build, "LAYOUT", build.LAYOUT + " (another)")
     assert codegen.missing([request]) == [request]
+
+
+def test_a_compiled_functions_key_is_its_structure():
+    """``compiled(fun)`` keys an entry by the function's serialisation: the same operations
+    built again from new symbols find the same entry, another operation or input shape
+    another one."""
+    def build(op, n=3):
+        x = ca.SX.sym("x", n)
+        return ca.Function("gaitopt_keyed", [x], [op(x) * 2 + x[0]])
+
+    key = codegen.request_for(build(ca.sin)).key_text
+    assert codegen.request_for(build(ca.sin)).key_text == key
+    assert codegen.request_for(build(ca.cos)).key_text != key
+    assert codegen.request_for(build(ca.sin, 4)).key_text != key

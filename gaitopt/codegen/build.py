@@ -100,15 +100,19 @@ class Request:
 
 
 def request_for(fun: ca.Function, flags: str = "-O1") -> Request:
-    """The request to compile an already built function (keyed by its C code)."""
-    return Request(fun.name(), c_source(fun), lambda: fun, signature_of(fun), flags)
+    """The request to compile an already built function, keyed by its serialisation (its
+    operations, names and sparsity: what its generated C is made from, with CasADi's version
+    in every key). Serialising the 8-link simulation's right-hand side took 0.01-0.02 s,
+    generating its C 0.04-0.10 s, on every run, cache hit or not."""
+    return Request(fun.name(), fun.serialize(), lambda: fun, signature_of(fun), flags)
 
 
 def compiled(fun: ca.Function, *, flags: str = "-O1") -> ca.Function:
     """A compiled copy of ``fun`` (same name and signature), or ``fun`` itself if compiling
     or caching is impossible (with a one-line :class:`CacheWarning`).
 
-    Only the function itself is compiled (no derivatives); the cache key is its C code.
+    Only the function itself is compiled (no derivatives); the cache key is its
+    serialisation (:func:`request_for`).
     """
     return compiled_all([request_for(fun, flags)])[0]
 
