@@ -281,9 +281,8 @@ def shared_simulator(model: SwimmerModel, method: str = "cvodes", rtol: float = 
 
     Building one serialises the right-hand side to find its compiled library (generating its
     C source for that took about 0.08 s for the shipped robot) and each new output grid
-    builds a CVODES integrator; the
-    optimiser's start-up bisection and verification run a dozen simulations of one model,
-    so they share one. Models are built once per topology (:func:`build_model`), so the
+    builds a CVODES integrator; the optimiser's start-up bisection and verification run a
+    dozen simulations of one model, so they share one. Models are built once per topology (:func:`build_model`), so the
     model's identity is the key (the entry holds the model: its id is not reused)."""
     key = (id(model), method, float(rtol), float(atol), float(rk4_step))
     sim = _SHARED.get(key)
