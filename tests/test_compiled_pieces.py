@@ -113,3 +113,29 @@ def test_small_functions_are_not_split():
     x = ca.SX.sym("x", 3)
     source = codegen.c_source(ca.Function("gaitopt_small", [x], [ca.sin(x)]))
     assert codegen.split_source(source) == [source]
+
+
+def test_the_split_layout_is_part_of_the_key(tmp_path, monkeypatch):
+    """Cutting the source differently changes the compiled code, so it changes the key: an
+    entry built under one layout is not found under another (and is rebuilt)."""
+    monkeypatch.setenv("GAITOPT_CACHE", str(tmp_path / "cache"))
+    x = ca.SX.sym("x", 3)
+    request = codegen.request_for(ca.Function("gaitopt_layout", [x], [ca.sin(x)]))
+    codegen.compiled_all([request])
+    assert codegen.missing([request]) == []
+    monkeypatch.setattr(build, "LAYOUT", build.LAYOUT + " (another)")
+    assert codegen.missing([request]) == [request]
+
+
+def test_a_compiled_functions_key_is_its_structure():
+    """``compiled(fun)`` keys an entry by the function's serialisation: the same operations
+    built again from new symbols find the same entry, another operation or input shape
+    another one."""
+    def build(op, n=3):
+        x = ca.SX.sym("x", n)
+        return ca.Function("gaitopt_keyed", [x], [op(x) * 2 + x[0]])
+
+    key = codegen.request_for(build(ca.sin)).key_text
+    assert codegen.request_for(build(ca.sin)).key_text == key
+    assert codegen.request_for(build(ca.cos)).key_text != key
+    assert codegen.request_for(build(ca.sin, 4)).key_text != key
