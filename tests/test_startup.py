@@ -88,3 +88,62 @@ def test_one_simulator_per_model_and_settings_with_a_bounded_cache(nlp):
     fresh = sim.Simulator(nlp.model, "cvodes", rtol=1e-6, atol=1e-8)
     np.testing.assert_array_equal(a.run(x0, nlp.p_ref, grids[0], 2),
                                   fresh.run(x0, nlp.p_ref, grids[0], 2))
+
+
+@pytest.mark.parametrize("model", ["envelope", "box"])
+def test_start_backoff_takes_the_starts_excess_out_of_the_limits(nlp, model, monkeypatch):
+    """A start whose peaks exceed the servo limits by rho = 1.08 and stay within the joint
+    angle: the servo rows (the envelope's too under the envelope model, not under the box)
+    are tightened so that (1 - b') = (1 - b) / rho, from the back-off the solution already
+    had, the joint-angle rows not at all; capped at ``most``."""
+    monkeypatch.setattr(startup, "limit_ratios",
+                        lambda run, limits: {"tau": 1.05, "dphi": 0.9, "phi": 0.7,
+                                             "servo": 1.08})
+    limited = type(nlp.limits)(nlp.limits.torque, nlp.limits.joint_speed,
+                               nlp.limits.joint_angle, model)
+    monkeypatch.setattr(nlp, "limits", limited)
+    run = type("Run", (), {"result": None})()
+    out = startup.start_backoff(nlp, run, {"tau_limit": 0.01}, most=0.5)
+    rows = {"tau_limit", "dphi_limit"} | ({"envelope_limit"} if model == "envelope" else set())
+    assert set(out) == rows
+    assert out["tau_limit"] == pytest.approx(1 - 0.99 / 1.08, rel=1e-12)
+    assert out["dphi_limit"] == pytest.approx(1 - 1 / 1.08, rel=1e-12)
+    capped = startup.start_backoff(nlp, run, {"tau_limit": 0.49}, most=0.5)
+    assert capped["tau_limit"] == 0.5
+
+
+def test_a_start_no_rise_brings_within_limits_changes_the_optimum(monkeypatch):
+    """The shipped max-speed problem with a start-up that fails at every rate the first time
+    (its start 6 % over the servo limits) and passes the second: the optimum is re-solved
+    with the servo rows backed off by that excess, recorded as a step of reason 'start from
+    rest'; the re-solved optimum's NLP servo rows stay within the tightened limits (IPOPT's
+    tol 1e-8 on them) and it is slower than the first (f = -speed; a 6 % tighter servo)."""
+    from gaitopt.optimize import driver
+
+    problem = make_problem("max_speed.yaml", optimize={"verification": {
+        "settle_cycles": 0, "max_refinements": 0}})
+    nlp, x_rest = build_nlp(problem)
+    first = nlp.solve(driver.initial_guess(nlp, x_rest, 30))
+    calls = []
+
+    def fake_start(nlp_, sol, x_rest_):
+        calls.append(sol)
+        within = len(calls) > 1
+        run = type("Run", (), {"result": None})()    # its ratios: limit_ratios below
+        return sol, startup.Startup(1.0, 20.0, 0.0 if within else 0.06, within, 1), run
+
+    monkeypatch.setattr(driver, "start_within_limits", fake_start)
+    monkeypatch.setattr(startup, "limit_ratios",
+                        lambda run, limits: {"tau": 1.06, "dphi": 0.9, "phi": 0.5,
+                                             "servo": 1.06})
+    sol, chosen, _, records = driver.start_within_limits_backed_off(
+        nlp, first, x_rest, (), lambda text: None)
+    assert chosen.within and len(calls) == 2 and calls[1] is sol
+    (step,) = records
+    assert step["reason"] == "start from rest" and step["success"]
+    b = 1 - 1 / 1.06
+    assert sol.backoff == pytest.approx({"tau_limit": b, "dphi_limit": b,
+                                         "envelope_limit": b}, rel=1e-12)
+    assert driver.servo_use(nlp, sol.w) <= 1 - b + 1e-6
+    assert driver.servo_use(nlp, first.w) > 1 - b + 1e-3    # the first optimum was not
+    assert sol.objective > first.objective

@@ -18,12 +18,13 @@ from ..model.dynamics import SwimmerModel, build_model
 from ..model.parameters import Topology
 from ..spec import Problem, ProblemError, start_problems
 from ..shooting import orbit_guess, require_swimming
+from ..fromrest import Settled
 from ..simulate import (SimulationResult, initial_state, parameter_vector,
                         robot_mass, shared_simulator, simulate_parameters)
 from .nlp import GaitNLP, Limits, NLPSolution
 from ..spec.optimize import SampledStarts
 from .transcription import model_parameters
-from .startup import Startup, start_within_limits
+from .startup import START_BACKOFFS, Startup, start_backoff, start_within_limits
 from .verify import Verification, verify
 from .warm_start import WarmStart, read_warm_start, warm_guess
 
@@ -371,7 +372,9 @@ def run(problem: Problem, callback: Callable[[int, float, float], None] | None =
     startup = start_run = None
     if nlp.periodic and spec.startup == "within_limits" and spec.verification.settle_cycles:
         say("slowing the CPG's rise until its start from rest is within limits")
-        sol, startup, start_run = start_within_limits(nlp, sol, x_rest)
+        sol, startup, start_run, more = start_within_limits_backed_off(nlp, sol, x_rest,
+                                                                        names, say)
+        records[best]["refinements"] += more
     say("verifying by simulation")
     ver = verify(nlp, sol, x_rest, names, nominal=start_run)
     mass = robot_mass(problem.robot)
@@ -430,9 +433,8 @@ def refine_limits(nlp: GaitNLP, sol: NLPSolution, x_rest: np.ndarray,
     """Limits between the nodes: while the fine grid finds a limit exceeded by more than the
     verification's ``constraint`` tolerance, tighten that limit's path rows by the excess
     found (back-off: the NLP's samples then sit that far inside, and the peak between them
-    at the limit) and re-solve warm from the last solution, its point and IPOPT's
-    multipliers (the NLP is the same, only bounds move; from its point alone if that
-    fails), at most ``max_refinements`` times.
+    at the limit) and re-solve warm from the last solution (:func:`resolve_backed_off`), at
+    most ``max_refinements`` times. The back-off adds to the one ``sol`` was solved with.
     Returns the last successful solution and a record of each step.
 
     Measured on problems/max_speed.yaml (K = 40), a back-off of 0.2 % / 1 % / 5 % of the
@@ -442,7 +444,7 @@ def refine_limits(nlp: GaitNLP, sol: NLPSolution, x_rest: np.ndarray,
     optimum). The refinement's back-offs are the violations between the nodes, ~0.5 %."""
     V = nlp.spec.verification
     records: list[dict] = []
-    backoff: dict[str, float] = {}
+    backoff: dict[str, float] = dict(sol.backoff)
     for _ in range(V.max_refinements):
         if not sol.success:
             break
@@ -456,24 +458,70 @@ def refine_limits(nlp: GaitNLP, sol: NLPSolution, x_rest: np.ndarray,
                 if row != "envelope_limit" or nlp.limits.model == "envelope":
                     step[row] = max(step.get(row, 0.0), over)
         for row, over in step.items():
-            backoff[row] = min(0.5, backoff.get(row, 0.0) + over)
+            backoff[row] = min(MAX_BACKOFF, backoff.get(row, 0.0) + over)
         say(f"refining the limits between the nodes ({len(records) + 1}/"
             f"{V.max_refinements})")
-        attempts = [nlp.solve(sol.w, backoff=backoff, multipliers=sol.multipliers)]
-        if not attempts[0].success:        # the warm start failed: from the primal point
-            attempts.append(nlp.solve(sol.w, backoff=backoff))
-        new = attempts[-1]
-        records.append({"excess": excess, "backoff": dict(backoff),
-                        "return_status": new.status, "success": new.success,
-                        # every attempt's work (a failed warm start's too)
-                        "iterations": sum(a.iterations for a in attempts),
-                        "solve_time_s": sum(a.solve_time for a in attempts),
-                        "warm_start_failed": len(attempts) > 1,
-                        "objective": new.objective})
+        new, record = resolve_backed_off(nlp, sol, backoff)
+        records.append({"excess": excess, **record})
         if not new.success:
             break
         sol = new
     return sol, records
+
+
+MAX_BACKOFF = 0.5           # the most a path limit is tightened (a fraction of the limit)
+
+
+def resolve_backed_off(nlp: GaitNLP, sol: NLPSolution, backoff: dict[str, float]
+                       ) -> tuple[NLPSolution, dict]:
+    """``sol`` re-solved under the path limits tightened by ``backoff`` (the NLP is the
+    same, only bounds move): warm, from its point and IPOPT's multipliers, and from its point
+    alone if that fails (``gaitopt.optimize.nlp.WARM_START_MAX_ITER``). Returns the last
+    attempt and a record of the work (every attempt's iterations and time summed)."""
+    attempts = [nlp.solve(sol.w, backoff=backoff, multipliers=sol.multipliers)]
+    if not attempts[0].success:        # the warm start failed: from the primal point
+        attempts.append(nlp.solve(sol.w, backoff=backoff))
+    new = attempts[-1]
+    return new, {"backoff": dict(backoff), "return_status": new.status,
+                 "success": new.success,
+                 "iterations": sum(a.iterations for a in attempts),
+                 "solve_time_s": sum(a.solve_time for a in attempts),
+                 "warm_start_failed": len(attempts) > 1, "objective": new.objective}
+
+
+def start_within_limits_backed_off(nlp: GaitNLP, sol: NLPSolution, x_rest: np.ndarray,
+                                   names: tuple[str, ...], say: Callable[[str], None]
+                                   ) -> tuple[NLPSolution, Startup, Settled, list[dict]]:
+    """The start-up (:func:`gaitopt.optimize.startup.start_within_limits`), and when no rise
+    rate brings the start from rest within the limits, the optimum changed: its servo (or
+    joint-angle) limits backed off by the excess of the start at the slowest rise
+    (:func:`gaitopt.optimize.startup.start_backoff`), re-solved, refined between the nodes
+    and started again, at most :data:`~gaitopt.optimize.startup.START_BACKOFFS` times.
+
+    Why a back-off and not a slower rise: the CPG's rise from rest passes through the gait
+    with every amplitude scaled by r / R < 1, and such a gait's *steady* cycle can use more
+    of a servo than the optimum's own (the 16-link max-speed optimum of bench_coldstart: at
+    0.8 of its amplitudes joint 9's envelope use is 1.052 on its steady cycle, against 0.993
+    at full amplitude), which no rate of the rise removes (its start was 1.107 at a/64).
+    Returns the solution, its start-up, the start's run at the chosen rate and a record of
+    each back-off's re-solves (``reason``: ``start from rest``)."""
+    sol, chosen, run = start_within_limits(nlp, sol, x_rest)
+    records: list[dict] = []
+    for i in range(START_BACKOFFS):
+        if chosen.within or not sol.success:
+            break
+        backoff = start_backoff(nlp, run, sol.backoff, MAX_BACKOFF)
+        say(f"backing the limits off by the start's excess ({i + 1}/{START_BACKOFFS})")
+        new, record = resolve_backed_off(nlp, sol, backoff)
+        records.append({"reason": "start from rest",
+                        "start_limit_violation_rel": chosen.start_violation_rel, **record})
+        if not new.success:
+            break
+        new, more = refine_limits(nlp, new, x_rest, names, say)
+        records += more
+        say("slowing the CPG's rise until its start from rest is within limits")
+        sol, chosen, run = start_within_limits(nlp, new, x_rest)
+    return sol, chosen, run, records
 
 
 def _describe(override: dict) -> str:

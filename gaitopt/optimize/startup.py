@@ -10,6 +10,14 @@ the amplitudes, and the start's peak tends to the orbit's own as a decreases (me
 earlier max-speed optimum: 1.087 at a = 20/s, 1.019 at 5/s, 1.0045 at 3/s, the orbit
 1.0048).
 
+When no rate passes, the rise is not what is wrong: the start passes through the gait with
+every amplitude scaled by r / R < 1, and that gait's own steady cycle can use more of a servo
+than the optimum's (measured on the 16-link max-speed optimum of bench_coldstart: 1.052 of
+joint 9's envelope at 0.8 of the amplitudes, 0.993 at full amplitude; its start 2.12 at the
+robot's a, 1.51 at a/8, 1.107 at a/64). Then the optimum must change:
+:func:`start_backoff` tightens the NLP's limits by the start's excess at the slowest rise,
+for a re-solve (gaitopt.optimize.driver.start_within_limits_backed_off).
+
 The mechanism: the largest a <= the robot's whose start from rest (the verification's run,
 CPG at the optimum's phases, until steady) stays within the limits' tolerance, found by
 bisection on log a (assuming, as measured, that the start's peak falls as a does). It is a
@@ -27,10 +35,11 @@ import numpy as np
 from ..fromrest import Settled, perturbed_start, settle
 from ..metrics import Samples, evaluate, peak_servo_usage
 from .nlp import GaitNLP, NLPSolution
-from .verify import settle_rule
+from .verify import limit_ratios, settle_rule
 
 BISECTIONS = 6           # a within a factor 64^(1/64) ~ 1.07 of the largest that passes
 SLOWEST = 1 / 64         # the slowest rise tried, relative to the robot's rate
+START_BACKOFFS = 2       # re-solves with the limits backed off by a start's excess
 
 
 @dataclass(frozen=True)
@@ -113,3 +122,23 @@ def start_within_limits(nlp: GaitNLP, sol: NLPSolution,
     rate = math.exp(best[0])
     return (replace(sol, p=with_rate(nlp, sol.p, rate)),
             Startup(rate, a0, best[1], True, runs), best[2])
+
+
+def start_backoff(nlp: GaitNLP, run: Settled, backoff: dict[str, float],
+                  most: float = 0.5) -> dict[str, float]:
+    """The path-limit back-off that takes a start's excess out: ``backoff`` (the one the
+    solution was solved with) with each limit the start ``run`` exceeds tightened by the
+    start's peak ratio rho > 1 to it, 1 - b' = (1 - b) / rho (at most ``most``): the servo
+    rows (torque, joint speed and, under the envelope model, the envelope) by the servo use,
+    the joint-angle rows by the joint angle. Assumes, as a first step, that the start's peak
+    scales with the limits the orbit is held to; the caller checks the re-solved start."""
+    ratios = limit_ratios(run.result, nlp.limits)
+    rows = {"servo": ("tau_limit", "dphi_limit")
+            + (("envelope_limit",) if nlp.limits.model == "envelope" else ()),
+            "phi": ("phi_limit",)}
+    out = dict(backoff)
+    for key, names in rows.items():
+        if ratios[key] > 1:
+            for row in names:
+                out[row] = min(most, 1 - (1 - out.get(row, 0.0)) / ratios[key])
+    return out
