@@ -352,10 +352,12 @@ def test_compare_limits_solves_the_problem_under_each_limit_setting():
 def test_multipliers_warm_start_a_resolve_of_the_same_nlp():
     """A re-solve with the torque and speed limits backed off by 1 % (what the refinement
     does, gaitopt.optimize.driver.refine_limits), from the optimum's point: with IPOPT's
-    multipliers too it reaches the same optimum (to 1e-6 relative: IPOPT's tol 1e-8 on the
-    scaled problem, and a 1 % tighter limit moves the objective by ~1e-3) in fewer
-    iterations than from the point alone (measured 11 against 32); multipliers of another
-    shape are refused."""
+    multipliers too it reaches an optimum of the backed-off NLP next to the one from the
+    point alone (to 1e-4 relative, a tenth of the ~1e-3 a 1 % tighter limit moves the
+    objective by: measured 3e-8 apart under IPOPT's default initial push off the bounds,
+    1e-2, and 2.1e-5 under gaitopt's 1e-6, nlp.BOUND_PUSH, whose solve from the point finds
+    a neighbouring local optimum that is that much faster) in fewer iterations (measured
+    11 against 32 and 27); multipliers of another shape are refused."""
     problem = make_problem("max_speed.yaml", optimize={"verification": {"settle_cycles": 0}})
     nlp, x_rest = build_nlp(problem)
     sol = nlp.solve(initial_guess(nlp, x_rest, 30))
@@ -365,7 +367,7 @@ def test_multipliers_warm_start_a_resolve_of_the_same_nlp():
     cold = nlp.solve(sol.w, backoff=backoff)
     warm = nlp.solve(sol.w, backoff=backoff, multipliers=sol.multipliers)
     assert cold.success and warm.success
-    assert warm.objective == pytest.approx(cold.objective, rel=1e-6)
+    assert warm.objective == pytest.approx(cold.objective, rel=1e-4)
     assert warm.objective > sol.objective            # tighter limits: slower (f = -speed)
     assert warm.iterations < cold.iterations
     with pytest.raises(ValueError, match="multipliers of another NLP"):

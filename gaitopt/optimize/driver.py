@@ -472,14 +472,15 @@ def refine_limits(nlp: GaitNLP, sol: NLPSolution, x_rest: np.ndarray,
 MAX_BACKOFF = 0.5           # the most a path limit is tightened (a fraction of the limit)
 
 
-def resolve_backed_off(nlp: GaitNLP, sol: NLPSolution, backoff: dict[str, float]
-                       ) -> tuple[NLPSolution, dict]:
+def resolve_backed_off(nlp: GaitNLP, sol: NLPSolution, backoff: dict[str, float],
+                       warm: bool = True) -> tuple[NLPSolution, dict]:
     """``sol`` re-solved under the path limits tightened by ``backoff`` (the NLP is the
-    same, only bounds move): warm, from its point and IPOPT's multipliers, and from its point
-    alone if that fails (``gaitopt.optimize.nlp.WARM_START_MAX_ITER``). Returns the last
-    attempt and a record of the work (every attempt's iterations and time summed)."""
-    attempts = [nlp.solve(sol.w, backoff=backoff, multipliers=sol.multipliers)]
-    if not attempts[0].success:        # the warm start failed: from the primal point
+    same, only bounds move): ``warm``, from its point and IPOPT's multipliers, and from its
+    point alone if that fails (``gaitopt.optimize.nlp.WARM_START_MAX_ITER``); from its point
+    alone if not ``warm``. Returns the last attempt and a record of the work (every
+    attempt's iterations and time summed)."""
+    attempts = [nlp.solve(sol.w, backoff=backoff, multipliers=sol.multipliers)] if warm else []
+    if not attempts or not attempts[0].success:   # from the primal point
         attempts.append(nlp.solve(sol.w, backoff=backoff))
     new = attempts[-1]
     return new, {"backoff": dict(backoff), "return_status": new.status,
@@ -512,7 +513,10 @@ def start_within_limits_backed_off(nlp: GaitNLP, sol: NLPSolution, x_rest: np.nd
             break
         backoff = start_backoff(nlp, run, sol.backoff, MAX_BACKOFF)
         say(f"backing the limits off by the start's excess ({i + 1}/{START_BACKOFFS})")
-        new, record = resolve_backed_off(nlp, sol, backoff)
+        # from the point alone: a warm start (barrier 1e-6) suits the refinement's small
+        # back-offs, not this one's (the 16-link optimum's 9.2 %: the warm start gave up
+        # after its 100 iterations, and 121 from the point followed)
+        new, record = resolve_backed_off(nlp, sol, backoff, warm=False)
         records.append({"reason": "start from rest",
                         "start_limit_violation_rel": chosen.start_violation_rel, **record})
         if not new.success:

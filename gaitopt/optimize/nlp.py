@@ -36,6 +36,18 @@ NLP_METRICS = ("speed", "rms_moment", "energy_per_distance", "energy_per_cycle",
 # first 8 iterations (the factor held 3.5 million doubles under the automatic choice).
 MUMPS_AUTOMATIC, METIS = 7, 5
 METIS_FROM_PARAMETERS = 19
+
+# How far IPOPT pushes the initial point's variables into their bounds' interior (its
+# bound_push and bound_frac, default 1e-2 each). The guess is an orbit simulated within the
+# bounds; pushing it 1e-2 off them cost the long chains iterations under heavy Hessian
+# regularisation. Measured from the same guesses (one run each, iterations, same optimum to
+# 1e-15 in every case): 3 / 4 (shipped) / 8 / 16 posterior links 39 / 37 / 57 / 194 at
+# 1e-2, 39 / 37 / 45 / 135 at 1e-6; 16 links 163 at 1e-4, 134 at 1e-8; the largest
+# regularisation of the 16-link solve 455 at 1e-2, 2.4 at 1e-6. (Other levers measured on
+# the 16-link solve: the slacks' push slack_bound_push 1e-6 alone 194, nlp_scaling_method
+# none 194, mu_strategy adaptive 126 but to an optimum 1.7 % slower, mu_init 1e-3 221 to
+# one 0.2 % slower, the limited-memory Hessian not converged in 500.)
+BOUND_PUSH = 1e-6
 class OptimizationError(RuntimeError):
     """The NLP could not be built or solved."""
 
@@ -432,6 +444,7 @@ class GaitNLP:
                 "ipopt.hessian_approximation": sv.hessian,
                 "ipopt.mumps_pivot_order": (METIS if self.tl.size >= METIS_FROM_PARAMETERS
                                             else MUMPS_AUTOMATIC),
+                "ipopt.bound_push": BOUND_PUSH, "ipopt.bound_frac": BOUND_PUSH,
                 "ipopt.sb": "yes", **(WARM_START_OPTIONS if warm else {})}
         if warm:
             opts["ipopt.max_iter"] = min(sv.max_iter, WARM_START_MAX_ITER)
