@@ -140,10 +140,44 @@ def test_a_start_no_rise_brings_within_limits_changes_the_optimum(monkeypatch):
         nlp, first, x_rest, (), lambda text: None)
     assert chosen.within and len(calls) == 2 and calls[1] is sol
     (step,) = records
-    assert step["reason"] == "start from rest" and step["success"]
+    assert step["reason"] == "start from rest" and step["success"] and not step["warm_start"]
     b = 1 - 1 / 1.06
     assert sol.backoff == pytest.approx({"tau_limit": b, "dphi_limit": b,
                                          "envelope_limit": b}, rel=1e-12)
     assert driver.servo_use(nlp, sol.w) <= 1 - b + 1e-6
     assert driver.servo_use(nlp, first.w) > 1 - b + 1e-3    # the first optimum was not
     assert sol.objective > first.objective
+
+
+@pytest.mark.parametrize("violation", [0.06, 0.002])
+def test_the_refinement_takes_a_starts_excess_out_in_its_first_resolve(violation, monkeypatch):
+    """refine_limits with ``start_check``: the shipped max-speed optimum (whose limits
+    between the nodes are exceeded by ~0.5 %, so it re-solves) with its slowest start
+    standing 6 % over the servo limits: the first re-solve backs the servo rows off by that
+    excess, 1 - 1 / 1.06, from the point alone, and records the start's violation; the
+    re-solved NLP rows are within the tightened limits. A slowest start asking less than
+    the nodes' back-off (0.2 %) changes nothing: the step is the refinement's own (warm)."""
+    from gaitopt.optimize import driver
+
+    problem = make_problem("max_speed.yaml", optimize={"verification": {"settle_cycles": 0}})
+    nlp, x_rest = build_nlp(problem)
+    first = nlp.solve(driver.initial_guess(nlp, x_rest, 30))
+    run = type("Run", (), {"result": None})()
+    monkeypatch.setattr(driver, "slowest_start", lambda nlp_, sol, x: (violation, run))
+    monkeypatch.setattr(startup, "limit_ratios",
+                        lambda run_, limits: {"tau": 1 + violation, "dphi": 0.9, "phi": 0.5,
+                                              "servo": 1 + violation})
+    sol, records = driver.refine_limits(nlp, first, x_rest, (), lambda text: None,
+                                        start_check=True)
+    step = records[0]
+    nodes = max(step["excess"].values())
+    assert step["success"] and 0 < nodes < 0.02
+    if violation > nodes:
+        b = 1 - 1 / (1 + violation)
+        assert step["start_limit_violation_rel"] == violation
+        assert step["backoff"]["tau_limit"] == pytest.approx(b, rel=1e-12)
+        assert step["iterations"] > 0 and not step["warm_start"]
+        assert driver.servo_use(nlp, sol.w) <= 1 - b + 1e-6
+    else:
+        assert "start_limit_violation_rel" not in step and step["warm_start"]
+        assert step["backoff"]["tau_limit"] == pytest.approx(nodes, rel=1e-12)

@@ -24,7 +24,8 @@ from ..simulate import (SimulationResult, initial_state, parameter_vector,
 from .nlp import GaitNLP, Limits, NLPSolution
 from ..spec.optimize import SampledStarts
 from .transcription import model_parameters
-from .startup import START_BACKOFFS, Startup, start_backoff, start_within_limits
+from .startup import (START_BACKOFFS, Startup, slowest_start, start_backoff,
+                      start_within_limits)
 from .verify import Verification, verify
 from .warm_start import WarmStart, read_warm_start, warm_guess
 
@@ -367,10 +368,13 @@ def run(problem: Problem, callback: Callable[[int, float, float], None] | None =
     best = min(ok, key=lambda i: solutions[i].objective)
     records[best]["chosen"] = True
     sol = solutions[best]
-    sol, refinements = refine_limits(nlp, sol, x_rest, names, say)
+    within = (nlp.periodic and spec.startup == "within_limits"
+              and spec.verification.settle_cycles > 0)
+    early = within and nlp.tl.size > EARLY_START_CHECK_ABOVE
+    sol, refinements = refine_limits(nlp, sol, x_rest, names, say, start_check=early)
     records[best]["refinements"] = refinements
     startup = start_run = None
-    if nlp.periodic and spec.startup == "within_limits" and spec.verification.settle_cycles:
+    if within:
         say("slowing the CPG's rise until its start from rest is within limits")
         sol, startup, start_run, more = start_within_limits_backed_off(nlp, sol, x_rest,
                                                                         names, say)
@@ -387,6 +391,15 @@ def run(problem: Problem, callback: Callable[[int, float, float], None] | None =
     if spec.compare_limits and nlp.periodic:
         result = replace(result, limit_models=compare_limit_settings(result, callback, stage))
     return result
+
+
+# The refinement checks the start at the slowest rise before its first re-solve (refine_limits'
+# start_check) only for NLPs of more CPG parameters than this. On small ones the run costs
+# more than it could save (the shipped robot, 11 parameters: ~1.2 CPU s for the run against
+# 0.17 s for the warm re-solve), and their starts pass at some rate (the 8-link robot's, 19,
+# too); the 16-link robot (35), one run each at load 6-8: 135 + 111 iterations and 7 runs
+# from rest with the check, 135 + 64 (the nodes) + 92 (the start) and 15 without.
+EARLY_START_CHECK_ABOVE = 19
 
 
 # the limit settings compare_limits tabulates: label -> (limits.model, startup)
@@ -428,8 +441,8 @@ REFINED = {"peak_torque_over_limit": ("tau_limit",), "peak_joint_speed_over_limi
 
 
 def refine_limits(nlp: GaitNLP, sol: NLPSolution, x_rest: np.ndarray,
-                  names: tuple[str, ...], say: Callable[[str], None]
-                  ) -> tuple[NLPSolution, list[dict]]:
+                  names: tuple[str, ...], say: Callable[[str], None],
+                  start_check: bool = False) -> tuple[NLPSolution, list[dict]]:
     """Limits between the nodes: while the fine grid finds a limit exceeded by more than the
     verification's ``constraint`` tolerance, tighten that limit's path rows by the excess
     found (back-off: the NLP's samples then sit that far inside, and the peak between them
@@ -441,7 +454,14 @@ def refine_limits(nlp: GaitNLP, sol: NLPSolution, x_rest: np.ndarray,
     torque and speed limits re-solved from the optimum: 31 / 32 / 27 iterations from its
     point alone, 8 / 11 / 11 with its multipliers too; the optima agree to 3e-8 relative at
     0.2 % and 1 %, while at 5 % the warm start stops at a point 1.1e-4 worse (a nearby local
-    optimum). The refinement's back-offs are the violations between the nodes, ~0.5 %."""
+    optimum). The refinement's back-offs are the violations between the nodes, ~0.5 %.
+
+    ``start_check`` (``startup: within_limits``): the first re-solve also takes out the
+    excess of the start from rest at the slowest rise
+    (:func:`gaitopt.optimize.startup.slowest_start`, :func:`~gaitopt.optimize.startup.
+    start_backoff`) when even that start exceeds the limits (no rise rate would remove it)
+    by more than the nodes' back-off: one re-solve for both instead of one each
+    (:data:`EARLY_START_CHECK_ABOVE`)."""
     V = nlp.spec.verification
     records: list[dict] = []
     backoff: dict[str, float] = dict(sol.backoff)
@@ -459,10 +479,21 @@ def refine_limits(nlp: GaitNLP, sol: NLPSolution, x_rest: np.ndarray,
                     step[row] = max(step.get(row, 0.0), over)
         for row, over in step.items():
             backoff[row] = min(MAX_BACKOFF, backoff.get(row, 0.0) + over)
+        start = {}
+        if start_check and not records:     # the first re-solve takes out the start's
+            v, run = slowest_start(nlp, sol, x_rest)    # excess too, if no rise would
+            wanted = (start_backoff(nlp, run, sol.backoff, MAX_BACKOFF)
+                      if v > V.constraint else {})
+            if any(b > backoff.get(row, 0.0) for row, b in wanted.items()):
+                start = {"start_limit_violation_rel": v}      # (the start's excess holds
+                for row, b in wanted.items():                 # the nodes' one: max)
+                    backoff[row] = max(backoff.get(row, 0.0), b)
         say(f"refining the limits between the nodes ({len(records) + 1}/"
             f"{V.max_refinements})")
-        new, record = resolve_backed_off(nlp, sol, backoff)
-        records.append({"excess": excess, **record})
+        # a start's back-off (~9 % for the 16-link robot) from the point alone: the warm
+        # start suits the small back-offs between the nodes (start_within_limits_backed_off)
+        new, record = resolve_backed_off(nlp, sol, backoff, warm=not start)
+        records.append({"excess": excess, **start, **record})
         if not new.success:
             break
         sol = new
@@ -487,7 +518,8 @@ def resolve_backed_off(nlp: GaitNLP, sol: NLPSolution, backoff: dict[str, float]
                  "success": new.success,
                  "iterations": sum(a.iterations for a in attempts),
                  "solve_time_s": sum(a.solve_time for a in attempts),
-                 "warm_start_failed": len(attempts) > 1, "objective": new.objective}
+                 "warm_start": warm, "warm_start_failed": warm and len(attempts) > 1,
+                 "objective": new.objective}
 
 
 def start_within_limits_backed_off(nlp: GaitNLP, sol: NLPSolution, x_rest: np.ndarray,
@@ -502,8 +534,9 @@ def start_within_limits_backed_off(nlp: GaitNLP, sol: NLPSolution, x_rest: np.nd
     Why a back-off and not a slower rise: the CPG's rise from rest passes through the gait
     with every amplitude scaled by r / R < 1, and such a gait's *steady* cycle can use more
     of a servo than the optimum's own (the 16-link max-speed optimum of bench_coldstart: at
-    0.8 of its amplitudes joint 9's envelope use is 1.052 on its steady cycle, against 0.993
-    at full amplitude), which no rate of the rise removes (its start was 1.107 at a/64).
+    0.8 of its amplitudes joint 9's envelope use is 1.056 on its steady cycle, against 0.993
+    at full amplitude), which no rate of the rise removes (its start was 1.092 at a/64:
+    ``python tools/startup_diagnosis.py --links 16``).
     Returns the solution, its start-up, the start's run at the chosen rate and a record of
     each back-off's re-solves (``reason``: ``start from rest``)."""
     sol, chosen, run = start_within_limits(nlp, sol, x_rest)

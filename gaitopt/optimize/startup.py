@@ -12,9 +12,10 @@ earlier max-speed optimum: 1.087 at a = 20/s, 1.019 at 5/s, 1.0045 at 3/s, the o
 
 When no rate passes, the rise is not what is wrong: the start passes through the gait with
 every amplitude scaled by r / R < 1, and that gait's own steady cycle can use more of a servo
-than the optimum's (measured on the 16-link max-speed optimum of bench_coldstart: 1.052 of
-joint 9's envelope at 0.8 of the amplitudes, 0.993 at full amplitude; its start 2.12 at the
-robot's a, 1.51 at a/8, 1.107 at a/64). Then the optimum must change:
+than the optimum's (measured on the 16-link max-speed optimum of bench_coldstart, by
+``python tools/startup_diagnosis.py --links 16``: 1.056 of joint 9's envelope at 0.8 of the
+amplitudes, 0.993 at full amplitude; its start 2.09 at the robot's a, 1.49 at a/8, 1.092 at
+a/64, peaking mid-rise, 36 cycles in). Then the optimum must change:
 :func:`start_backoff` tightens the NLP's limits by the start's excess at the slowest rise,
 for a re-solve (gaitopt.optimize.driver.start_within_limits_backed_off).
 
@@ -83,6 +84,15 @@ def start_run(nlp: GaitNLP, p: np.ndarray, x_rest: np.ndarray) -> tuple[float, S
     s = Samples.of(run.result)
     phi = evaluate({"phi": "peak_joint_angle"}, s)["phi"] / L.joint_angle
     return max(0.0, peak_servo_usage(s, L.torque, L.joint_speed, L.model) - 1, phi - 1), run
+
+
+def slowest_start(nlp: GaitNLP, sol: NLPSolution, x_rest: np.ndarray
+                  ) -> tuple[float, Settled]:
+    """:func:`start_run` of the solution at the slowest rise the bisection tries (SLOWEST
+    times the robot's rate): the least start violation any rate gives, under the
+    monotonicity the mechanism assumes."""
+    a0 = float(nlp.model.layout.unpack(sol.p)["convergence_rate"][0])
+    return start_run(nlp, with_rate(nlp, sol.p, a0 * SLOWEST), x_rest)
 
 
 def start_within_limits(nlp: GaitNLP, sol: NLPSolution,
