@@ -10,6 +10,15 @@ the amplitudes, and the start's peak tends to the orbit's own as a decreases (me
 earlier max-speed optimum: 1.087 at a = 20/s, 1.019 at 5/s, 1.0045 at 3/s, the orbit
 1.0048).
 
+When no rate passes, the rise is not what is wrong: the start passes through the gait with
+every amplitude scaled by r / R < 1, and that gait's own steady cycle can use more of a servo
+than the optimum's (measured on the 16-link max-speed optimum of bench_coldstart, by
+``python tools/startup_diagnosis.py --links 16``: 1.056 of joint 9's envelope at 0.8 of the
+amplitudes, 0.993 at full amplitude; its start 2.09 at the robot's a, 1.49 at a/8, 1.092 at
+a/64, peaking mid-rise, 36 cycles in). Then the optimum must change:
+:func:`start_backoff` tightens the NLP's limits by the start's excess at the slowest rise,
+for a re-solve (gaitopt.optimize.driver.start_within_limits_backed_off).
+
 The mechanism: the largest a <= the robot's whose start from rest (the verification's run,
 CPG at the optimum's phases, until steady) stays within the limits' tolerance, found by
 bisection on log a (assuming, as measured, that the start's peak falls as a does). It is a
@@ -27,10 +36,11 @@ import numpy as np
 from ..fromrest import Settled, perturbed_start, settle
 from ..metrics import Samples, evaluate, peak_servo_usage
 from .nlp import GaitNLP, NLPSolution
-from .verify import settle_rule
+from .verify import limit_ratios, settle_rule
 
 BISECTIONS = 6           # a within a factor 64^(1/64) ~ 1.07 of the largest that passes
 SLOWEST = 1 / 64         # the slowest rise tried, relative to the robot's rate
+START_BACKOFFS = 2       # re-solves with the limits backed off by a start's excess
 
 
 @dataclass(frozen=True)
@@ -76,6 +86,15 @@ def start_run(nlp: GaitNLP, p: np.ndarray, x_rest: np.ndarray) -> tuple[float, S
     return max(0.0, peak_servo_usage(s, L.torque, L.joint_speed, L.model) - 1, phi - 1), run
 
 
+def slowest_start(nlp: GaitNLP, sol: NLPSolution, x_rest: np.ndarray
+                  ) -> tuple[float, Settled]:
+    """:func:`start_run` of the solution at the slowest rise the bisection tries (SLOWEST
+    times the robot's rate): the least start violation any rate gives, under the
+    monotonicity the mechanism assumes."""
+    a0 = float(nlp.model.layout.unpack(sol.p)["convergence_rate"][0])
+    return start_run(nlp, with_rate(nlp, sol.p, a0 * SLOWEST), x_rest)
+
+
 def start_within_limits(nlp: GaitNLP, sol: NLPSolution,
                         x_rest: np.ndarray) -> tuple[NLPSolution, Startup, Settled]:
     """The solution with the largest convergence rate whose start meets the limits (within
@@ -113,3 +132,23 @@ def start_within_limits(nlp: GaitNLP, sol: NLPSolution,
     rate = math.exp(best[0])
     return (replace(sol, p=with_rate(nlp, sol.p, rate)),
             Startup(rate, a0, best[1], True, runs), best[2])
+
+
+def start_backoff(nlp: GaitNLP, run: Settled, backoff: dict[str, float],
+                  most: float = 0.5) -> dict[str, float]:
+    """The path-limit back-off that takes a start's excess out: ``backoff`` (the one the
+    solution was solved with) with each limit the start ``run`` exceeds tightened by the
+    start's peak ratio rho > 1 to it, 1 - b' = (1 - b) / rho (at most ``most``): the servo
+    rows (torque, joint speed and, under the envelope model, the envelope) by the servo use,
+    the joint-angle rows by the joint angle. Assumes, as a first step, that the start's peak
+    scales with the limits the orbit is held to; the caller checks the re-solved start."""
+    ratios = limit_ratios(run.result, nlp.limits)
+    rows = {"servo": ("tau_limit", "dphi_limit")
+            + (("envelope_limit",) if nlp.limits.model == "envelope" else ()),
+            "phi": ("phi_limit",)}
+    out = dict(backoff)
+    for key, names in rows.items():
+        if ratios[key] > 1:
+            for row in names:
+                out[row] = min(most, 1 - (1 - out.get(row, 0.0)) / ratios[key])
+    return out
