@@ -30,7 +30,7 @@ reactive:
 		--out results/reactive/max_speed
 
 test:
-	python -m pytest -q
+	python -m pytest -q -n auto --dist loadgroup
 
 bench:
 	python benchmarks/bench_simulate.py
