@@ -141,13 +141,15 @@ class DaskRun:
         t0 = time.perf_counter()
         import dask
         from distributed import Client, LocalCluster
-        from gaitopt.parallel import SPAWN_ENVIRON, WORKER_PRELOAD, worker_environ
+        from gaitopt.parallel import (LOCAL_CLUSTER_CONFIG, SPAWN_ENVIRON, WORKER_PRELOAD,
+                                      worker_environ)
         self.t_import = time.perf_counter() - t0
         environ = dask.config.get(SPAWN_ENVIRON, {})
         settings = ({"preload": list(WORKER_PRELOAD)} if gaitopt_settings else {})
         t1 = time.perf_counter()
         with warnings.catch_warnings(), dask.config.set(
-                {SPAWN_ENVIRON: worker_environ(environ) if gaitopt_settings else environ}):
+                {**(LOCAL_CLUSTER_CONFIG if gaitopt_settings else {}),
+                 SPAWN_ENVIRON: worker_environ(environ) if gaitopt_settings else environ}):
             warnings.simplefilter("ignore", UserWarning)
             self.cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
                                         dashboard_address=None, silence_logs=logging.ERROR,
