@@ -497,6 +497,7 @@ class Workers:
         self._failure: BaseException | None = None
         self._closing: threading.Thread | None = None
         self._starting: threading.Thread | None = None
+        self._closed = False
         if backend.kind != "serial":
             self._starting = threading.Thread(target=self._start, daemon=True,
                                               name="gaitopt-workers-start")
@@ -515,7 +516,7 @@ class Workers:
             self._starting.join()
         if self._failure is not None:
             raise self._failure
-        if self._closing is not None:
+        if self._closing is not None or self._closed:
             raise RuntimeError("the workers were released: no more cases can run")
         return self._executor
 
@@ -539,7 +540,7 @@ class Workers:
             self._executor.close(error)
         elif self._closing is not None:
             self._closing.join()
-        self._executor, self._starting = None, None
+        self._executor, self._starting, self._closed = None, None, True
 
     def __enter__(self) -> "Workers":
         return self
