@@ -76,9 +76,21 @@ class _State:
 _state = _State()
 
 
+def _in_import_callback(frame) -> bool:
+    """Whether ``frame`` is the weakref callback of one of importlib's module locks: an
+    exception raised there is printed as "Exception ignored" and swallowed (seen at random
+    moments during the imports of a job's first second, tests/test_interrupt.py)."""
+    return (frame is not None and frame.f_code.co_name == "cb"
+            and frame.f_code.co_filename.startswith("<frozen importlib"))
+
+
 def _handler(signum: int, frame) -> None:
     if _state.received is not None or _state.complete:
         return                     # the first signal is being handled, or too late
+    if _state.depth == 0 and _in_import_callback(frame):
+        # not raised inside the callback: the same signal again, a moment later, outside it
+        threading.Timer(0.005, os.kill, (os.getpid(), signum)).start()
+        return
     _state.received = signum
     end_children()
     if _state.deadline is not None:
