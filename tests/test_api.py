@@ -244,14 +244,17 @@ def test_warm_start_starts_at_the_earlier_optimum(tmp_path):
     from gaitopt.optimize.driver import build_nlp
     from gaitopt.optimize.warm_start import read_warm_start, warm_guess
 
-    earlier = ROOT / "results" / "max_speed"
+    # a folder written before solution.npz existed: the committed result without that file
+    earlier = tmp_path / "max_speed"
+    shutil.copytree(ROOT / "results" / "max_speed", earlier,
+                    ignore=shutil.ignore_patterns("solution.npz"))
     problem = gaitopt.load(warm_problem(tmp_path, os.path.relpath(earlier, tmp_path)))
     warm = read_warm_start(problem)
     summary = json.loads((earlier / "summary.json").read_text())
     assert warm.body_nodes.shape == (6, problem.spec.optimize.transcription.intervals + 1)
     nlp, _ = build_nlp(problem)
     guess = warm_guess(nlp, warm, problem.path, states_of=lambda p: pytest.fail("closed form"))
-    # the committed folder predates solution.npz: it still loads, as a primal start, and says so
+    # an older folder still loads, as a primal start, and says so
     assert warm.solution is None and guess.multipliers is None
     assert "no solution.npz" in guess.note
     theta, _ = nlp.unpack(guess.w)
