@@ -271,7 +271,7 @@ def fuzz_one(files: tuple[bytes, str, bytes], verb: str) -> None:
                 + (["--jobs", "1"] if verb == "sweep" else []))
         before = _peak_mb()
         code, out, err = run_cli(args)
-        assert _peak_mb() - before < PEAK_MB_ALLOWED, f"peak memory grew by more than 1 GB"
+        assert _peak_mb() - before < PEAK_MB_ALLOWED, "peak memory grew by more than 1 GB"
         check_outcome(verb, code, out, err)
         if code == 2:
             assert not (folder / "out").exists()

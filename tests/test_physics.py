@@ -160,7 +160,7 @@ def test_torques_replayed_open_loop_reproduce_the_prescribed_joint_motion():
     4.3e-6 rad at 128, 256 and 512 samples per cycle. At 512 we allow 2e-5 rad; a torque
     1 % off (e.g. a dropped Coriolis term) drifts by more than 1e-3 rad.
     """
-    scipy = pytest.importorskip("scipy")
+    pytest.importorskip("scipy")
     from scipy.integrate import solve_ivp
     from scipy.interpolate import CubicSpline
 
