@@ -210,11 +210,6 @@ def main(argv: list[str] | None = None) -> int:
             parser = _parser()
             args = parser.parse_args(argv)
             warnings.simplefilter("default")
-            # a signal that lands inside importlib between its opening a module's file and
-            # closing it leaves that file to the collector: importlib's, not the job's (seen
-            # once in tests/test_interrupt.py, a SIGINT 0.64 s into a simulate job)
-            warnings.filterwarnings("ignore", category=ResourceWarning,
-                                    module=r"(<frozen )?importlib")
             warnings.formatwarning = _format_warning
             from .reader import ProblemError     # (yaml: after the handlers are set)
 

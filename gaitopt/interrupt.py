@@ -76,19 +76,22 @@ class _State:
 _state = _State()
 
 
-def _in_import_callback(frame) -> bool:
-    """Whether ``frame`` is the weakref callback of one of importlib's module locks: an
-    exception raised there is printed as "Exception ignored" and swallowed (seen at random
-    moments during the imports of a job's first second, tests/test_interrupt.py)."""
-    return (frame is not None and frame.f_code.co_name == "cb"
-            and frame.f_code.co_filename.startswith("<frozen importlib"))
+def _in_importlib(frame) -> bool:
+    """Whether ``frame`` is one of importlib's own (frozen or not): an exception raised there
+    can be lost or leave a file open. Seen at random moments of a job's first second
+    (tests/test_interrupt.py): raised in a module lock's weakref callback, it was printed as
+    "Exception ignored" and swallowed; raised between importlib's opening a module's file
+    and its ``with`` block, it left the file to the collector (a ResourceWarning). The
+    module code an import runs is not importlib's frame: a signal is raised there as
+    anywhere."""
+    return frame is not None and frame.f_globals.get("__name__", "").startswith("importlib.")
 
 
 def _handler(signum: int, frame) -> None:
     if _state.received is not None or _state.complete:
         return                     # the first signal is being handled, or too late
-    if _state.depth == 0 and _in_import_callback(frame):
-        # not raised inside the callback: the same signal again, a moment later, outside it
+    if _state.depth == 0 and _in_importlib(frame):
+        # not raised inside importlib: the same signal again, a moment later, outside it
         threading.Timer(0.005, os.kill, (os.getpid(), signum)).start()
         return
     _state.received = signum

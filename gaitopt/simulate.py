@@ -199,13 +199,11 @@ class Simulator:
         if compile:
             # the model's outputs too (every run's samples go through them), in the same batch
             # of compiles: gcc builds the two side by side
-            first = _OUTPUTS.get(id(model), (None,))[0] is not model
             requests = [request_for(aug, "-O1")]
-            if first:
-                requests.append(request_for(ca.Function("gaitopt_outputs", [x, p], [y],
-                                                        ["x", "p"], ["y"]), "-O1"))
+            if _known_outputs(model) is None:
+                requests.append(request_for(outputs_function(model), "-O1"))
             aug, *outputs = compiled_all(requests)
-            if first:
+            if outputs:
                 _OUTPUTS[id(model)] = (model, outputs[0])
         xm, pm = ca.MX.sym("x", model.n_states + 2), ca.MX.sym("p", model.layout.size)
         self._dae = {"x": xm, "p": pm, "ode": aug(xm, pm)}
@@ -336,6 +334,19 @@ def map_samples(fun: ca.Function, states: np.ndarray, p: np.ndarray) -> np.ndarr
 _OUTPUTS: dict[int, tuple[SwimmerModel, ca.Function]] = {}
 
 
+def outputs_function(model: SwimmerModel) -> ca.Function:
+    """``model.outputs`` as a CasADi function ``gaitopt_outputs(x, p) -> y`` (uncompiled)."""
+    x = ca.SX.sym("x", model.n_states)
+    p = ca.SX.sym("p", model.layout.size)
+    return ca.Function("gaitopt_outputs", [x, p], [model.outputs(x, p)], ["x", "p"], ["y"])
+
+
+def _known_outputs(model: SwimmerModel) -> ca.Function | None:
+    """This process's compiled outputs of ``model``, if made (None: not yet)."""
+    entry = _OUTPUTS.get(id(model))
+    return entry[1] if entry is not None and entry[0] is model else None
+
+
 def compiled_outputs(model: SwimmerModel) -> ca.Function:
     """``model.outputs`` compiled to C (cached on disk like the right-hand side; its first
     :class:`Simulator` compiles both together), or uncompiled where compiling is impossible.
@@ -343,13 +354,11 @@ def compiled_outputs(model: SwimmerModel) -> ca.Function:
     Why: every simulated run's samples pass through the outputs (torques, powers, energies);
     in CasADi's virtual machine they took 1.4 s of an 8-link robot's 9.5 s warm optimisation
     (startup bisection, refinement and verification: 12 runs), about 50 us a sample."""
-    entry = _OUTPUTS.get(id(model))
-    if entry is None or entry[0] is not model:
-        x = ca.SX.sym("x", model.n_states)
-        p = ca.SX.sym("p", model.layout.size)
-        fun = ca.Function("gaitopt_outputs", [x, p], [model.outputs(x, p)], ["x", "p"], ["y"])
-        entry = _OUTPUTS[id(model)] = (model, compiled(fun, flags="-O1"))
-    return entry[1]
+    fun = _known_outputs(model)
+    if fun is None:
+        fun = compiled(outputs_function(model), flags="-O1")
+        _OUTPUTS[id(model)] = (model, fun)
+    return fun
 
 
 def evaluate_outputs(model: SwimmerModel, states: np.ndarray, p: np.ndarray) -> dict:

@@ -21,11 +21,11 @@ from ..shooting import orbit_guess, require_swimming
 from ..fromrest import Settled
 from ..simulate import (SimulationResult, initial_state, parameter_vector,
                         robot_mass, shared_simulator, simulate_parameters)
-from .nlp import GaitNLP, Limits, NLPSolution
+from .nlp import GaitNLP, Limits, Multipliers, NLPSolution
 from ..spec.optimize import SampledStarts
 from .transcription import model_parameters
-from .startup import (START_BACKOFFS, Startup, slowest_start, start_backoff,
-                      start_within_limits)
+from .startup import (MAX_BACKOFF, START_BACKOFFS, Startup, slowest_start,
+                      start_backoff, start_within_limits)
 from .verify import Verification, verify
 from .warm_start import WarmStart, nlp_shape, read_warm_start, warm_guess
 
@@ -360,10 +360,8 @@ def run(problem: Problem, callback: Callable[[int, float, float], None] | None =
         say("solving" if len(starts) == 1 else
             f"solving from start {i + 1}/{len(starts)} ({_describe(override)})")
         w = w_first if i == 0 else initial_guess(nlp, x_rest, settle, p0)
-        attempts = [nlp.solve(w, callback, normalise_at=w0,
-                              multipliers=duals if i == 0 else None)]
-        if i == 0 and duals is not None and not attempts[0].success:
-            attempts.append(nlp.solve(w, callback, normalise_at=w0))  # from the point alone
+        attempts = solve_warm(nlp, w, duals if i == 0 else None, callback=callback,
+                              normalise_at=w0)
         solutions.append(attempts[-1])
         s = solutions[-1]
         records.append({"start": override, "return_status": s.status, "success": s.success,
@@ -510,7 +508,17 @@ def refine_limits(nlp: GaitNLP, sol: NLPSolution, x_rest: np.ndarray,
     return sol, records
 
 
-MAX_BACKOFF = 0.5           # the most a path limit is tightened (a fraction of the limit)
+def solve_warm(nlp: GaitNLP, w: np.ndarray, multipliers: Multipliers | None,
+               **solve) -> list[NLPSolution]:
+    """The NLP solved from ``w`` and IPOPT's ``multipliers`` (a primal-dual warm start), and
+    again from ``w`` alone if that fails; from ``w`` alone without multipliers. Every
+    attempt, in order (the last is the answer; their work is all counted)."""
+    attempts = []
+    if multipliers is not None:
+        attempts.append(nlp.solve(w, multipliers=multipliers, **solve))
+    if not attempts or not attempts[0].success:        # from the primal point
+        attempts.append(nlp.solve(w, **solve))
+    return attempts
 
 
 def resolve_backed_off(nlp: GaitNLP, sol: NLPSolution, backoff: dict[str, float],
@@ -520,9 +528,7 @@ def resolve_backed_off(nlp: GaitNLP, sol: NLPSolution, backoff: dict[str, float]
     point alone if that fails (``gaitopt.optimize.nlp.WARM_START_MAX_ITER``); from its point
     alone if not ``warm``. Returns the last attempt and a record of the work (every
     attempt's iterations and time summed)."""
-    attempts = [nlp.solve(sol.w, backoff=backoff, multipliers=sol.multipliers)] if warm else []
-    if not attempts or not attempts[0].success:   # from the primal point
-        attempts.append(nlp.solve(sol.w, backoff=backoff))
+    attempts = solve_warm(nlp, sol.w, sol.multipliers if warm else None, backoff=backoff)
     new = attempts[-1]
     return new, {"backoff": dict(backoff), "return_status": new.status,
                  "success": new.success,

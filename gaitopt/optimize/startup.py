@@ -41,6 +41,7 @@ from .verify import limit_ratios, settle_rule
 BISECTIONS = 6           # a within a factor 64^(1/64) ~ 1.07 of the largest that passes
 SLOWEST = 1 / 64         # the slowest rise tried, relative to the robot's rate
 START_BACKOFFS = 2       # re-solves with the limits backed off by a start's excess
+MAX_BACKOFF = 0.5        # the most a path limit is tightened (a fraction of the limit)
 
 
 @dataclass(frozen=True)
@@ -135,7 +136,7 @@ def start_within_limits(nlp: GaitNLP, sol: NLPSolution,
 
 
 def start_backoff(nlp: GaitNLP, run: Settled, backoff: dict[str, float],
-                  most: float = 0.5) -> dict[str, float]:
+                  most: float = MAX_BACKOFF) -> dict[str, float]:
     """The path-limit back-off that takes a start's excess out: ``backoff`` (the one the
     solution was solved with) with each limit the start ``run`` exceeds tightened by the
     start's peak ratio rho > 1 to it, 1 - b' = (1 - b) / rho (at most ``most``): the servo
