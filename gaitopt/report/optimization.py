@@ -131,10 +131,12 @@ def write_race(result, out_dir: Path) -> Path | None:
                         mode=result.problem.spec.mode)
 
 
-def _fmt(v: float) -> str:
+def _fmt(v: float | None, digits: int = 4) -> str:
+    """A figure for the report; "—" for none (summary.json writes a NaN, e.g. the Strouhal
+    number of a gait that does not move, as null)."""
     if v is None or (isinstance(v, float) and not math.isfinite(v)):
         return "—"
-    return f"{v:.4g}"
+    return f"{v:.{digits}g}"
 
 
 def report_markdown(summary: dict, problem_name: str, race: bool = False) -> str:
@@ -198,9 +200,11 @@ def report_markdown(summary: dict, problem_name: str, race: bool = False) -> str
         lines += ["", "Failed: " + "; ".join(ver["failures"])]
     pl = summary.get("plausibility")
     if pl:
-        lines += ["", f"Plausibility (a flag, not a check): {pl['body_lengths_per_cycle']:.3g} "
-                  f"body lengths per cycle (L = {pl['body_length']:.3g} m), Strouhal number "
-                  f"{pl['strouhal']:.3g}, cost of transport {pl['cost_of_transport']:.3g}."
+        lines += ["", "Plausibility (a flag, not a check): "
+                  f"{_fmt(pl['body_lengths_per_cycle'], 3)} body lengths per cycle "
+                  f"(L = {_fmt(pl['body_length'], 3)} m), Strouhal number "
+                  f"{_fmt(pl['strouhal'], 3)}, cost of transport "
+                  f"{_fmt(pl['cost_of_transport'], 3)}."
                   + ("" if not pl["warnings"] else
                      " **Warning:** " + "; ".join(pl["warnings"]) + ".")]
     lines += _limit_models_table(summary.get("limit_models") or [])
