@@ -36,7 +36,7 @@ import numpy as np
 from ..fromrest import Settled, perturbed_start, settle
 from ..metrics import Samples, evaluate, peak_servo_usage
 from .nlp import GaitNLP, NLPSolution
-from .verify import limit_ratios, settle_rule
+from .verify import from_rest_samples, limit_ratios, settle_rule
 
 BISECTIONS = 6           # a within a factor 64^(1/64) ~ 1.07 of the largest that passes
 SLOWEST = 1 / 64         # the slowest rise tried, relative to the robot's rate
@@ -81,7 +81,7 @@ def start_run(nlp: GaitNLP, p: np.ndarray, x_rest: np.ndarray) -> tuple[float, S
     verify` reuses for the chosen rate instead of simulating it again."""
     V, L = nlp.spec.verification, nlp.limits
     run = settle(nlp.model, p, perturbed_start(x_rest, nlp.model, p, kick=0.0),
-                 settle_rule(V), rtol=V.rtol)
+                 settle_rule(V), samples_per_cycle=from_rest_samples(nlp), rtol=V.rtol)
     s = Samples.of(run.result)
     phi = evaluate({"phi": "peak_joint_angle"}, s)["phi"] / L.joint_angle
     return max(0.0, peak_servo_usage(s, L.torque, L.joint_speed, L.model) - 1, phi - 1), run

@@ -205,7 +205,7 @@ def _from_rest(nlp: GaitNLP, sol: NLPSolution, orbit: SimulationResult, x_rest: 
     model, spec = nlp.model, nlp.spec
     V = spec.verification
     rule = settle_rule(V)
-    spc = 64
+    spc = from_rest_samples(nlp)
     if nominal is None:
         nominal = settle(model, sol.p, perturbed_start(x_rest, model, sol.p, kick=0.0), rule,
                          samples_per_cycle=spc, joint_names=joint_names, rtol=V.rtol)
@@ -274,6 +274,15 @@ def _result_on_grid(model, p, traj, dt, joint_names, samples_per_cycle) -> Simul
         frequency=float(model.layout.unpack(p)["frequency"][0]), joint_names=joint_names,
         parameters=p, integrator="cvodes", samples_per_cycle=samples_per_cycle,
         points=pts.reshape(2, -1, n, order="F"))
+
+
+def from_rest_samples(nlp: GaitNLP) -> int:
+    """Samples per cycle of the runs from rest (the start-up's and the verification's): the
+    fine grid's, K x ``grid_per_interval``, so that a start's peaks are found as finely as
+    the steady cycle's. At 64 a cycle, an unshipped robot's verified start (its CPG's rise)
+    peaked at 1.00059 of its servo envelope where 512 a cycle found 1.00154: a coarse grid
+    misses a peak between its samples by more than the constraint tolerance (1e-3)."""
+    return max(64, nlp.K * nlp.spec.verification.grid_per_interval)
 
 
 def limit_ratios(run: SimulationResult, L: Limits) -> dict[str, float]:
