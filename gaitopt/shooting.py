@@ -64,7 +64,8 @@ def frequency(model: SwimmerModel, p):
 
 # --------------------------------------------------------------------------- joint motion
 def closed_form_joint_motion(model: SwimmerModel, p: ca.SX, t: ca.SX,
-                             rise_rate: float | None = None, initial_phase: float = 0.0):
+                             rise_rate: float | None = None, initial_phase: float = 0.0,
+                             phases: ca.SX | None = None):
     """The CPG's exact joint motion (module docstring) and its two time derivatives.
 
     Parameters
@@ -79,6 +80,11 @@ def closed_form_joint_motion(model: SwimmerModel, p: ca.SX, t: ca.SX,
         a [1/s]: the amplitudes rise from rest at this rate; None: on the limit cycle.
     initial_phase : float
         phase0 [rad], the phase of joint 1's L oscillator at t = 0.
+    phases : SX, shape (n_joints,), optional
+        psi_j [rad], each joint's phase relative to joint 1; by default from p's phase_lags
+        and fin_phase (:func:`gaitopt.model.cpg.joint_phases`). Given as symbols, each
+        joint's motion depends on its own phase only (the stage Hessian's chain rule,
+        :mod:`gaitopt.optimize.derivatives`).
 
     Returns
     -------
@@ -86,8 +92,8 @@ def closed_form_joint_motion(model: SwimmerModel, p: ca.SX, t: ca.SX,
     """
     top = model.topology
     P = model.layout.split(p)
-    psi = ca.vertcat(*cpg_mod.joint_phases(P["phase_lags"], P["fin_phase"], top.n_body,
-                                           top.has_fins))
+    psi = phases if phases is not None else ca.vertcat(
+        *cpg_mod.joint_phases(P["phase_lags"], P["fin_phase"], top.n_body, top.has_fins))
     rise = 1 if rise_rate is None else 1 - (1 + rise_rate * t / 2) * ca.exp(-rise_rate * t / 2)
     arg = 2 * math.pi * P["frequency"] * t + psi
     if initial_phase:
@@ -170,6 +176,15 @@ class ClosedFormCPG(JointMotion):
         self.from_rest = from_rest
         self.rate = rise_rate
         self.initial_phase = initial_phase
+        self.prescribed: tuple[ca.SX, ca.SX, ca.SX] | None = None
+
+    def with_joint_motion(self, phi: ca.SX, dphi: ca.SX, ddphi: ca.SX) -> "ClosedFormCPG":
+        """The same body with the joints' motion (phi, dphi, ddphi) given, e.g. as symbols:
+        the stage integrand as a function of the joint motion, whose derivatives the stage
+        Hessian composes with the motion's (:mod:`gaitopt.optimize.derivatives`)."""
+        other = copy.copy(self)
+        other.prescribed = (phi, dphi, ddphi)
+        return other
 
     def rise_rate(self, p):
         """a [1/s] of the rise from rest (None on the limit cycle), given p (any kind)."""
@@ -180,9 +195,13 @@ class ClosedFormCPG(JointMotion):
         rate = self.model.layout.split(p)["convergence_rate"]
         return rate if isinstance(rate, (ca.SX, ca.MX)) else float(np.squeeze(rate))
 
-    def joint_motion(self, p: ca.SX, t: ca.SX):
+    def joint_motion(self, p: ca.SX, t: ca.SX, phases: ca.SX | None = None):
+        """(phi, dphi, ddphi) at time t (:func:`closed_form_joint_motion`; ``phases`` as
+        there), or the motion given by :meth:`with_joint_motion`."""
+        if self.prescribed is not None:
+            return self.prescribed
         return closed_form_joint_motion(self.model, p, t, self.rise_rate(p),
-                                        self.initial_phase)
+                                        self.initial_phase, phases)
 
     def rhs_outputs(self, x, theta, t):
         p = self.parameters(theta)
@@ -301,10 +320,15 @@ def stage_integrand(motion: JointMotion, x, theta, t, path: tuple[str, ...] = GA
     dx, y = motion.rhs_outputs(x, theta, t)
     sl = motion.model.output_slices()
     if power_smoothing is not None:
-        power = y[sl["joint_power"]]
-        dx = ca.vertcat(dx, ca.sum1(ca.sqrt(power * power + power_smoothing ** 2)),
-                        y[sl["M_Theta"]] ** 2)
+        dx = ca.vertcat(dx, quadrature_integrands(y[sl["joint_power"]], y[sl["M_Theta"]],
+                                                  power_smoothing))
     return dx, ca.vertcat(*[y[sl[name]] for name in path])
+
+
+def quadrature_integrands(power, moment, power_smoothing):
+    """The two quadratures' integrands from the joints' powers tau_j dphi_j [W] and M_Theta
+    [N m]: sum_j sqrt(power_j^2 + eps^2) and M_Theta^2 (symbolic of any kind)."""
+    return ca.vertcat(ca.sum1(ca.sqrt(power * power + power_smoothing ** 2)), moment ** 2)
 
 
 def rk4_substeps(stage: Callable, x, theta, t0, dt, substeps: int, quadratures: bool) -> list:

@@ -217,7 +217,7 @@ class SwimmerModel:
                                       driven_names, ["dx_body"])
 
         # Servo torque: the fins' generalised torque is shared by their servos.
-        per_servo = ca.vertcat(tau_j[:nb], tau_j[nb:] / P["fin_count"]) if top.has_fins else tau_j
+        per_servo = tau_j / servos_per_joint(top, P)
         F_fun = ca.Function("F", [s, ds, p], [F_total, Q[2]])
         F_x, M_x = F_fun(sj, dsj, p)
         T_x, V_x, D_x, com_x, ang_x = self.energy(sj, dsj, p)
@@ -320,6 +320,14 @@ class SwimmerModel:
             out[item.name] = slice(start, start + item.size)
             start += item.size
         return out
+
+
+def servos_per_joint(topology: Topology, P: dict):
+    """How many servos share each joint's generalised torque, shape (n_joints,): one per body
+    joint, the fins' ``fin_count`` (an entry of the split parameters P) for the fins' joint.
+    The ``tau`` output (per servo) is the generalised torque divided by it."""
+    ones = ca.DM.ones(topology.n_body)
+    return ca.vertcat(ones, P["fin_count"]) if topology.has_fins else ones
 
 
 @lru_cache(maxsize=8)

@@ -32,7 +32,10 @@ import casadi as ca
 import numpy as np
 
 from ..codegen import Request, missing
-from ..shooting import node_times, rk4_substeps, stage_integrand
+from ..model import cpg as cpg_mod
+from ..model.dynamics import servos_per_joint
+from ..shooting import (ClosedFormCPG, JointMotion, node_times, quadrature_integrands,
+                        rk4_substeps, stage_integrand)
 from .transcription import model_parameters, theta_layout
 
 # Model entries that are switches (booleans of the robot file) rather than values: folded into
@@ -43,6 +46,31 @@ SWITCHES = ("added_mass", "fin_moment", "morison_added_mass", "tail_reaction")
 
 STAGE_FLAGS = "-Og"
 
+# How the stage Hessian is built from the stage function (:func:`stage_hessian`): part of its
+# cache key, with the stage function's serialisation. Change it whenever that construction
+# changes (the code changes with it while the stage function stays the same).
+HESSIAN_FORM = "hessian: F without quadratures, through the closed-form joint motion (1)"
+
+
+def staged_motion(nlp, q: ca.SX) -> tuple[JointMotion, ca.SX | None]:
+    """The NLP's joint motion reading the robot's values from q = (p, eps) (only the
+    :data:`SWITCHES` folded in, from the NLP's reference p), and the power smoothing eps
+    (None without the quadratures)."""
+    model = nlp.model
+    fixed = ca.SX(q[:-1])
+    for switch in SWITCHES:
+        if switch in model.layout.names:
+            sl = model.layout.slice(switch)
+            fixed[sl] = ca.DM(nlp.p_ref[sl])
+    staged = nlp.motion.with_parameters(lambda theta: model_parameters(model, theta, fixed))
+    return staged, (q[-1] if nlp.spec.power_smoothing is not None else None)
+
+
+def stage_symbols(nlp) -> tuple[ca.SX, ca.SX]:
+    """The symbols u = (x, theta, t) and q = (p, eps) of the stage functions."""
+    nu = nlp.motion.n_x + theta_layout(nlp.model).size + 1
+    return ca.SX.sym("u", nu), ca.SX.sym("q", nlp.model.layout.size + 1)
+
 
 def stage_function(nlp, name: str) -> ca.Function:
     """``F(u, q) -> (k, path)`` stacked in one output: one RK4 stage's integrand
@@ -50,21 +78,93 @@ def stage_function(nlp, name: str) -> ca.Function:
     model parameter vector and the power smoothing as inputs, so that its compiled code serves
     every robot of this shape and motion (the cache key holds no values); only the
     :data:`SWITCHES` are folded in, from the NLP's reference p."""
-    model, motion = nlp.model, nlp.motion
-    nx, nth = motion.n_x, theta_layout(model).size
-    u = ca.SX.sym("u", nx + nth + 1)
-    q = ca.SX.sym("q", model.layout.size + 1)
-    fixed = ca.SX(q[:-1])
-    for switch in SWITCHES:
-        if switch in model.layout.names:
-            sl = model.layout.slice(switch)
-            fixed[sl] = ca.DM(nlp.p_ref[sl])
-    staged = motion.with_parameters(lambda theta: model_parameters(model, theta, fixed))
-    eps = q[-1] if nlp.spec.power_smoothing is not None else None
+    nx, nth = nlp.motion.n_x, theta_layout(nlp.model).size
+    u, q = stage_symbols(nlp)
+    staged, eps = staged_motion(nlp, q)
     k, path = stage_integrand(staged, u[:nx], u[nx:nx + nth], u[nx + nth],
                               nlp.shooting.path.names, eps)
     return ca.Function(name, [u, q], [ca.vertcat(k, path)], ["u", "q"], ["out"],
                        {"cse": True})
+
+
+def stage_hessian(nlp, name: str) -> ca.Function:
+    """``hess(u, q, lam) -> triu(Hess_u(lam' F_0(u, q)))``: F_0 is the stage function of
+    :func:`stage_function` without the quadratures' rows (:func:`quadrature_curvature` adds
+    their second-order part), through the closed-form joint motion by the chain rule (module
+    docstring, "The stage Hessian"); for the integrated CPG, CasADi's Hessian of F_0 itself."""
+    model, motion = nlp.model, nlp.motion
+    top, layout = model.topology, theta_layout(model)
+    nx, nth, nj = motion.n_x, layout.size, top.n_joints
+    u, q = stage_symbols(nlp)
+    nu = u.numel()
+    x, theta, t = u[:nx], u[nx:nx + nth], u[nx + nth]
+    staged, _ = staged_motion(nlp, q)
+    names = nlp.shooting.path.names
+    if not isinstance(motion, ClosedFormCPG):
+        F0 = ca.Function("F0", [u, q], [ca.vertcat(*stage_integrand(staged, x, theta, t, names))],
+                         {"cse": True})
+        lam = ca.SX.sym("lam", F0.size1_out(0))
+        return ca.Function(name, [u, q, lam],
+                           [ca.triu(ca.hessian(ca.dot(lam, F0(u, q)), u)[0])])
+    p = staged.parameters(theta)
+
+    # B(u, v_J): F_0 with the joint motion v_J = (phi, dphi, ddphi) as symbols
+    joints = [ca.SX.sym(kind, nj) for kind in ("phi", "dphi", "ddphi")]
+    body = ca.Function("body", [u, q, *joints],
+                       [ca.vertcat(*stage_integrand(staged.with_joint_motion(*joints), x, theta,
+                                                    t, names))], {"cse": True})
+    B = body(u, q, *joints)
+    lam = ca.SX.sym("lam", B.numel())
+    direct = [i for i in range(nu) if ca.depends_on(B, u[i])]
+    v = ca.vertcat(u[direct], *joints)
+    H_B, g_B = ca.hessian(ca.dot(lam, B), v)
+    H_B = ca.triu2symm(ca.triu(H_B))      # (its lower triangle anew would double the cost)
+
+    # C(u, psi) -> v: the joint motion with each joint's phase psi_j a coordinate of its own
+    P = model.layout.split(p)
+    psi_of_u = ca.vertcat(*cpg_mod.joint_phases(P["phase_lags"], P["fin_phase"], top.n_body,
+                                                top.has_fins))
+    psi = ca.SX.sym("psi", nj)
+    C = ca.vertcat(u[direct], *staged.joint_motion(p, t, phases=psi))
+    w = ca.vertcat(u, psi)
+    phase_rows = [nx + i for name in ("phase_lags", "fin_phase")
+                  for i in range(layout.slice(name).start, layout.slice(name).stop)]
+    if any(ca.depends_on(C, u[i]) or i in direct for i in phase_rows):
+        raise RuntimeError("internal: the stage reads the phase parameters beyond the phases")
+    H_v, g_v = ca.Function("body_hess", [u, q, lam, *joints], [H_B, g_B])(
+        u, q, lam, *ca.vertsplit(C[len(direct):], nj))
+    J_C = ca.jacobian(C, w)
+    g_C = ca.SX.sym("g_C", C.numel())
+    H_w = (ca.mtimes([J_C.T, H_v, J_C])
+           + ca.substitute(ca.hessian(ca.dot(g_C, C), w)[0], g_C, g_v))
+    # w = L u, L constant (the phases are linear in the lags and the fins' phase)
+    L = ca.DM(ca.evalf(ca.jacobian(ca.vertcat(u, psi_of_u), u)))
+    H_u = ca.substitute(ca.mtimes([L.T, H_w, L]), psi, psi_of_u)
+    return ca.Function(name, [u, q, lam], [ca.triu(H_u)])
+
+
+def quadrature_rows(nlp) -> tuple[slice, list[int]]:
+    """Where the stage function's output holds the quadratures' integrands, and the rows of
+    what they are computed from: Y = (tau, dphi, M_Theta) of its path sample."""
+    nx = nlp.motion.n_x
+    path, start = nlp.shooting.path, nx + 2
+    rows = [start + i for name in ("tau", "dphi", "M_Theta")
+            for i in range(path.slice(name).start, path.slice(name).stop)]
+    return slice(nx, nx + 2), rows
+
+
+def quadrature_curvature(nlp) -> ca.Function:
+    """``quad(Y, lam_Q, q) -> (dQ/dY' lam_Q, Hess_Y(lam_Q' Q))``: the quadratures' integrands
+    Q(Y) (:func:`gaitopt.shooting.quadrature_integrands`) as functions of the path's
+    Y = (tau, dphi, M_Theta), the joint power being the servos' count times tau times dphi."""
+    model = nlp.model
+    nj = model.topology.n_joints
+    Y, lam_Q = ca.SX.sym("Y", 2 * nj + 1), ca.SX.sym("lam_Q", 2)
+    q = ca.SX.sym("q", model.layout.size + 1)
+    servos = servos_per_joint(model.topology, model.layout.split(q[:-1]))
+    Q = ca.dot(lam_Q, quadrature_integrands(servos * Y[:nj] * Y[nj:2 * nj], Y[2 * nj], q[-1]))
+    return ca.Function("quadrature_curvature", [Y, lam_Q, q],
+                       [ca.gradient(Q, Y), ca.hessian(Q, Y)[0]])
 
 
 def stage_parameters(nlp) -> np.ndarray:
@@ -75,20 +175,17 @@ def stage_parameters(nlp) -> np.ndarray:
 
 def stage_requests(nlp) -> list[Request]:
     """The compile requests of a GaitNLP's stage derivatives: ``jac(u, q) -> (F, dF/du)`` and
-    ``hess(u, q, lam) -> triu(Hess_u(lam' F))``, keyed by the serialised stage function."""
+    ``hess(u, q, lam) -> triu(Hess_u(lam' F_0))`` (:func:`stage_hessian`), keyed by the
+    serialised stage function (and the Hessian's by :data:`HESSIAN_FORM` too)."""
     F = stage_function(nlp, "gaitopt_stage")
     nu, nq, nk = F.size1_in(0), F.size1_in(1), F.size1_out(0)
+    nk0 = nk - (2 if nlp.spec.power_smoothing is not None else 0)
     key = F.serialize()
 
     def make_jac() -> ca.Function:
         u, q = ca.SX.sym("u", nu), ca.SX.sym("q", nq)
         out = F(u, q)
         return ca.Function("gaitopt_stage_jac", [u, q], [out, ca.jacobian(out, u)])
-
-    def make_hess() -> ca.Function:
-        u, q, lam = ca.SX.sym("u", nu), ca.SX.sym("q", nq), ca.SX.sym("lam", nk)
-        H = ca.triu(ca.hessian(ca.dot(lam, F(u, q)), u)[0])
-        return ca.Function("gaitopt_stage_hess", [u, q, lam], [H])
 
     # No CasADi CSE on these two (the stage function itself is CSE'd): on the 8-link robot it
     # took 1.2 s (Hessian) and 0.4 s (Jacobian) against 0.02-0.03 s without (load 7.5), before
@@ -99,8 +196,9 @@ def stage_requests(nlp) -> list[Request]:
     # fast (measured 5.1-5.6 s against 7.2 s of gcc, 28-32 us against 32-35 us an evaluation)
     return [Request("gaitopt_stage_jac", key, make_jac,
                     (((nu, 1), (nq, 1)), ((nk, 1), (nk, nu))), flags=STAGE_FLAGS),
-            Request("gaitopt_stage_hess", key, make_hess,
-                    (((nu, 1), (nq, 1), (nk, 1)), ((nu, nu),)), flags=STAGE_FLAGS)]
+            Request("gaitopt_stage_hess", key + "\0" + HESSIAN_FORM,
+                    lambda: stage_hessian(nlp, "gaitopt_stage_hess"),
+                    (((nu, 1), (nq, 1), (nk0, 1)), ((nu, nu),)), flags=STAGE_FLAGS)]
 
 
 def needs_compiling(nlp) -> bool:
@@ -185,8 +283,22 @@ def interval_derivatives(nlp, jac_F: ca.Function, hess_F: ca.Function
         ubar[i] = ca.mtimes(J[i].T, adj)
     W = ca.vertcat(ca.DM.eye(nz), *D)
     H = ca.mtimes([W.T, glue_hess(z, c, Kv, mu, ca.vertcat(*ubar)), W])
+    if quadratures:
+        quad = quadrature_curvature(nlp)
+        rows_q, rows_Y = quadrature_rows(nlp)
+        others = [r for r in range(nk) if not rows_q.start <= r < rows_q.stop]
+        # ybar into F_0's multipliers: F_0's rows are F's rows `others`
+        scatter = ca.DM(ca.Sparsity.triplet(len(others), len(rows_Y),
+                                            [others.index(r) for r in rows_Y],
+                                            list(range(len(rows_Y)))), 1.0)
     for i in range(m):
-        upper = hess_F(u_of[i](z, c, Kv), q, lam[i])
+        lam_0 = lam[i]
+        if quadratures:
+            ybar, hess_Q = quad(k_val[i][rows_Y], lam[i][rows_q], q)
+            lam_0 = lam[i][others] + ca.mtimes(scatter, ybar)
+            D_Y = D[i][rows_Y, :]
+            H = H + ca.mtimes([D_Y.T, hess_Q, D_Y])
+        upper = hess_F(u_of[i](z, c, Kv), q, lam_0)
         full = upper + upper.T - ca.diag(ca.diag(upper))
         H = H + ca.mtimes([dU[i].T, full, dU[i]])
     hess = ca.Function("interval_hess", [z, c, mu], [H], ["z", "c", "mu"], ["H"])
