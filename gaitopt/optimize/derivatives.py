@@ -120,7 +120,8 @@ def stage_hessian(nlp, name: str) -> ca.Function:
     H_B, g_B = ca.hessian(ca.dot(lam, B), v)
     H_B = ca.triu2symm(ca.triu(H_B))      # (its lower triangle anew would double the cost)
 
-    # C(u, psi) -> v: the joint motion with each joint's phase psi_j a coordinate of its own
+    # C(u, psi) -> v: the joint motion with each joint's phase psi_j a coordinate of its own,
+    # so that its Jacobian is sparse; the phases are linear in u: psi = psi(u), w = L u
     P = model.layout.split(p)
     psi_of_u = ca.vertcat(*cpg_mod.joint_phases(P["phase_lags"], P["fin_phase"], top.n_body,
                                                 top.has_fins))
@@ -131,15 +132,14 @@ def stage_hessian(nlp, name: str) -> ca.Function:
                   for i in range(layout.slice(name).start, layout.slice(name).stop)]
     if any(ca.depends_on(C, u[i]) or i in direct for i in phase_rows):
         raise RuntimeError("internal: the stage reads the phase parameters beyond the phases")
-    H_v, g_v = ca.Function("body_hess", [u, q, lam, *joints], [H_B, g_B])(
-        u, q, lam, *ca.vertsplit(C[len(direct):], nj))
-    J_C = ca.jacobian(C, w)
     g_C = ca.SX.sym("g_C", C.numel())
-    H_w = (ca.mtimes([J_C.T, H_v, J_C])
-           + ca.substitute(ca.hessian(ca.dot(g_C, C), w)[0], g_C, g_v))
-    # w = L u, L constant (the phases are linear in the lags and the fins' phase)
+    at_u = ca.Function("at_u", [u, psi, g_C], [C, ca.jacobian(C, w),
+                                                 ca.hessian(ca.dot(g_C, C), w)[0]])
+    H_v, g_v = ca.Function("body_hess", [u, q, lam, *joints], [H_B, g_B])(
+        u, q, lam, *ca.vertsplit(at_u(u, psi_of_u, 0)[0][len(direct):], nj))
+    _, J_C, H_C = at_u(u, psi_of_u, g_v)
     L = ca.DM(ca.evalf(ca.jacobian(ca.vertcat(u, psi_of_u), u)))
-    H_u = ca.substitute(ca.mtimes([L.T, H_w, L]), psi, psi_of_u)
+    H_u = ca.mtimes([L.T, ca.mtimes([J_C.T, H_v, J_C]) + H_C, L])
     return ca.Function(name, [u, q, lam], [ca.triu(H_u)])
 
 
