@@ -133,11 +133,11 @@ def stage_hessian(nlp, name: str) -> ca.Function:
     if any(ca.depends_on(C, u[i]) or i in direct for i in phase_rows):
         raise RuntimeError("internal: the stage reads the phase parameters beyond the phases")
     g_C = ca.SX.sym("g_C", C.numel())
-    at_u = ca.Function("at_u", [u, psi, g_C], [C, ca.jacobian(C, w),
-                                                 ca.hessian(ca.dot(g_C, C), w)[0]])
+    at_u = ca.Function("at_u", [u, q, psi, g_C], [C, ca.jacobian(C, w),
+                                                    ca.hessian(ca.dot(g_C, C), w)[0]])
     H_v, g_v = ca.Function("body_hess", [u, q, lam, *joints], [H_B, g_B])(
-        u, q, lam, *ca.vertsplit(at_u(u, psi_of_u, 0)[0][len(direct):], nj))
-    _, J_C, H_C = at_u(u, psi_of_u, g_v)
+        u, q, lam, *ca.vertsplit(at_u(u, q, psi_of_u, 0)[0][len(direct):], nj))
+    _, J_C, H_C = at_u(u, q, psi_of_u, g_v)
     L = ca.DM(ca.evalf(ca.jacobian(ca.vertcat(u, psi_of_u), u)))
     H_u = ca.mtimes([L.T, ca.mtimes([J_C.T, H_v, J_C]) + H_C, L])
     return ca.Function(name, [u, q, lam], [ca.triu(H_u)])
