@@ -24,6 +24,35 @@ to C (:mod:`gaitopt.codegen`): the stage is 4 S times smaller than the interval,
 depend on the substeps, K or any value (the robot's parameters are inputs), so one compile
 serves every problem of a robot *shape*. The glue's derivatives are small SX functions and the
 assembly a small MX graph, both evaluated by CasADi's virtual machine.
+
+**The stage Hessian.** H_F is most of the compile and of each IPOPT iteration, so it is built
+from F's structure (:func:`stage_hessian`); it stays exact, only the order of operations
+changes. Two steps, measured on the 8-link robot of ``benchmarks/bench_coldstart.py``
+(CasADi's Hessian of F: 108.8k operations; this: 63.8k; 16 links 339.7k against 211.2k):
+
+1. *The quadratures apart.* F's quadrature rows Q(Y) are functions of its path rows
+   Y = (tau, dphi, M_Theta) (:func:`gaitopt.shooting.quadrature_integrands`, the joint power
+   being the servos' count times tau times dphi). With F_0 = F without them,
+
+       Hess_u(lambda' F) = Hess_u(lambda_0' F_0)  +  dY/du' Hess_Y(lambda_Q' Q) dY/du,
+       lambda_0 = lambda's F_0 rows + dQ/dY' lambda_Q on the rows of Y,
+
+   and dY/du are rows of J_F, which the assembly has: only H_F0 is compiled
+   (:func:`quadrature_curvature` gives the rest). Inside the compiled Hessian the power
+   tau_j dphi_j couples every dphi_j to every ddphi_k and leaves no structural zero, so that
+   CasADi's colouring could not compress it (107k operations with them against 55.7k).
+2. *Through the joint motion.* For the closed-form CPG, F_0(u) = B(v(u)) with B the body's
+   integrand under a given joint motion, v = (the entries of u that B reads directly, phi,
+   dphi, ddphi), and the motion v_J = C(u, psi) with psi_j each joint's phase, linear in u
+   (psi = psi(u): the lags' cumulative sums and the fins' phase). With w = (u, psi) = L u,
+
+       Hess_u(lambda' F_0) = L' (J_C' H_B J_C + Hess_w(g_B' C)) L,
+       H_B = Hess_v(lambda' B),  g_B = grad_v(lambda' B),
+
+   where H_B has structural zeros that CasADi's star colouring uses (B is linear in ddphi,
+   and ddphi's coefficients depend on the positions only: no ddphi-ddphi and no
+   velocity-ddphi block), and J_C is sparse (each joint's motion reads its own amplitude and
+   phase, nu and t). For the integrated CPG, H_F0 is CasADi's Hessian of F_0.
 """
 
 from __future__ import annotations
@@ -188,8 +217,9 @@ def stage_requests(nlp) -> list[Request]:
         return ca.Function("gaitopt_stage_jac", [u, q], [out, ca.jacobian(out, u)])
 
     # No CasADi CSE on these two (the stage function itself is CSE'd): on the 8-link robot it
-    # took 1.2 s (Hessian) and 0.4 s (Jacobian) against 0.02-0.03 s without (load 7.5), before
-    # gcc could start, to remove 6.7 % and 2.7 % of their operations, which gcc removes as well
+    # took 1.2 s (CasADi's Hessian of F, the form before HESSIAN_FORM 1) and 0.4 s (Jacobian)
+    # against 0.02-0.03 s without (load 7.5), before gcc could start, to remove 6.7 % and
+    # 2.7 % of their operations, which gcc removes as well
     # (split -Og build of the Hessian: 8.4-8.6 s of gcc without, 8.0-8.5 s with; 111 against
     # 111-118 us an evaluation; load 7-8). Only the uncompiled fallback runs the few more.
     # -Og: on the split stage Hessian (4 links) a quarter less gcc time than -O1, and code as
@@ -209,7 +239,8 @@ def needs_compiling(nlp) -> bool:
 def interval_derivatives(nlp, jac_F: ca.Function, hess_F: ca.Function
                          ) -> tuple[ca.Function, ca.Function]:
     """``jac(z, c) -> (Y, dY/dz)`` and ``hess(z, c, mu) -> Hess_z(mu' Y)`` of one interval,
-    assembled from the stage derivatives of :func:`stage_requests` (module docstring)."""
+    assembled from the stage derivatives of :func:`stage_requests` (module docstring: hess_F
+    is H_F0, the quadratures' part is added here from the rows of D_i = J_F dU_i)."""
     q = ca.DM(stage_parameters(nlp))
     nx, nz = nlp.n_x, nlp.Z.size1()
     substeps = nlp.shooting.substeps
