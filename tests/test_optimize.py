@@ -272,6 +272,41 @@ def test_compiled_derivatives_equal_casadis_automatic_ones(base, substeps):
     assert np.max(np.abs(dense(J) - dense(J_auto))) < 1e-10 * np.max(np.abs(dense(J_auto)))
 
 
+@pytest.mark.parametrize("base", ["max_speed.yaml", "max_speed_from_rest.yaml"])
+def test_stage_hessian_by_the_chain_rule_equals_casadis(base):
+    """The stage Hessian built through the closed-form joint motion, the quadratures apart
+    (gaitopt.optimize.derivatives, "The stage Hessian"), against CasADi's Hessian of the stage
+    function without the quadrature rows, at random points, on the limit cycle and rising
+    from rest: equal to rounding (both exact, the sums in another order: measured ~1e-15 of
+    the largest entry), and fewer operations (23.6k against 42.2k on the shipped robot)."""
+    import casadi as ca
+
+    from gaitopt.optimize.derivatives import (quadrature_rows, stage_function, stage_hessian,
+                                              stage_parameters)
+    from gaitopt.optimize.driver import build_nlp
+
+    nlp, _ = build_nlp(make_problem(base))
+    F = stage_function(nlp, "F")
+    rows_q, _ = quadrature_rows(nlp)
+    others = [r for r in range(F.size1_out(0)) if not rows_q.start <= r < rows_q.stop]
+    u, q = ca.SX.sym("u", F.size1_in(0)), ca.SX.sym("q", F.size1_in(1))
+    lam = ca.SX.sym("lam", len(others))
+    direct = ca.Function("direct", [u, q, lam],
+                         [ca.triu(ca.hessian(ca.dot(lam, F(u, q)[others]), u)[0])])
+    chained = stage_hessian(nlp, "chained")
+    assert chained.n_instructions() < 0.7 * direct.n_instructions()
+    rng = np.random.default_rng(3)
+    qv = stage_parameters(nlp)
+    for _ in range(3):
+        uv = rng.normal(scale=0.5, size=u.numel())
+        uv[-1] = rng.uniform(0.0, 2.0)                      # t [s]: into the rise from rest
+        lv = rng.normal(size=len(others))
+        A = np.asarray(ca.densify(direct(uv, qv, lv)))
+        B = np.asarray(ca.densify(chained(uv, qv, lv)))
+        assert np.max(np.abs(A)) > 1.0
+        assert np.max(np.abs(A - B)) < 1e-12 * np.max(np.abs(A))
+
+
 @pytest.mark.slow
 def test_transient_closed_form_rise_and_integrated_oscillators_agree():
     """From rest, the CPG's closed-form rise against its ODE integrated at the nodes, on the
