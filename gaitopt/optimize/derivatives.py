@@ -183,17 +183,19 @@ def quadrature_rows(nlp) -> tuple[slice, list[int]]:
 
 
 def quadrature_curvature(nlp) -> ca.Function:
-    """``quad(Y, lam_Q, q) -> (dQ/dY' lam_Q, Hess_Y(lam_Q' Q))``: the quadratures' integrands
-    Q(Y) (:func:`gaitopt.shooting.quadrature_integrands`) as functions of the path's
-    Y = (tau, dphi, M_Theta), the joint power being the servos' count times tau times dphi."""
+    """``quad(Y, lam_Q, q) -> (dQ/dY' lam_Q, Hess_Y(lam_Q' Q), Q)``: the quadratures'
+    integrands Q(Y) (:func:`gaitopt.shooting.quadrature_integrands`) as functions of the
+    path's Y = (tau, dphi, M_Theta), the joint power being the servos' count times tau times
+    dphi."""
     model = nlp.model
     nj = model.topology.n_joints
     Y, lam_Q = ca.SX.sym("Y", 2 * nj + 1), ca.SX.sym("lam_Q", 2)
     q = ca.SX.sym("q", model.layout.size + 1)
     servos = servos_per_joint(model.topology, model.layout.split(q[:-1]))
-    Q = ca.dot(lam_Q, quadrature_integrands(servos * Y[:nj] * Y[nj:2 * nj], Y[2 * nj], q[-1]))
+    Q = quadrature_integrands(servos * Y[:nj] * Y[nj:2 * nj], Y[2 * nj], q[-1])
     return ca.Function("quadrature_curvature", [Y, lam_Q, q],
-                       [ca.gradient(Q, Y), ca.hessian(Q, Y)[0]])
+                       [ca.gradient(ca.dot(lam_Q, Q), Y), ca.hessian(ca.dot(lam_Q, Q), Y)[0],
+                        Q])
 
 
 def stage_parameters(nlp) -> np.ndarray:
@@ -322,10 +324,17 @@ def interval_derivatives(nlp, jac_F: ca.Function, hess_F: ca.Function
         scatter = ca.DM(ca.Sparsity.triplet(len(others), len(rows_Y),
                                             [others.index(r) for r in rows_Y],
                                             list(range(len(rows_Y)))), 1.0)
+        # the invariant this rests on: F's quadrature rows are Q of its path rows Y (to
+        # rounding: the per-servo torque times the servos' count is the joint's torque)
+        probe = jac_F(np.random.default_rng(0).uniform(0.1, 1.0, nu), q)[0]
+        Q_of_path = np.asarray(quad(probe[rows_Y], ca.DM.zeros(2), q)[2]).ravel()
+        if not np.allclose(Q_of_path, np.asarray(probe[rows_q]).ravel(), rtol=1e-12, atol=0):
+            raise RuntimeError("internal: the quadratures are not the functions of the path's "
+                               "tau, dphi and M_Theta that the stage Hessian assumes")
     for i in range(m):
         lam_0 = lam[i]
         if quadratures:
-            ybar, hess_Q = quad(k_val[i][rows_Y], lam[i][rows_q], q)
+            ybar, hess_Q, _ = quad(k_val[i][rows_Y], lam[i][rows_q], q)
             lam_0 = lam[i][others] + ca.mtimes(scatter, ybar)
             D_Y = D[i][rows_Y, :]
             H = H + ca.mtimes([D_Y.T, hess_Q, D_Y])
