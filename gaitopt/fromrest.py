@@ -35,12 +35,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
 from .model import cpg as cpg_mod
 from .model.dynamics import BODY_STATES, SwimmerModel
-from .simulate import SimulationResult, Simulator, evaluate_outputs, shared_simulator
+from .metrics import Samples
+from .simulate import (SimulationResult, Simulator, evaluate_outputs, map_samples,
+                       shared_simulator)
 
 N_BODY = len(BODY_STATES)
 _X, _Z, _THETA, _DX, _DZ, _DTHETA = range(6)
@@ -90,21 +93,82 @@ class SettleRule:
     speed_share: float = 0.25
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Settled:
-    """A run from rest until steady: the run, its cycle-mean speeds, its cycle-to-cycle
-    distances and the creep they bound, and whether it settled."""
+    """A run from rest until steady: its samples, its cycle-mean speeds, its cycle-to-cycle
+    distances and the creep they bound, and whether it settled.
 
-    result: SimulationResult
+    The model's outputs over the run (:attr:`outputs`) and the whole
+    :class:`~gaitopt.simulate.SimulationResult` (outputs and drawing points, :attr:`result`)
+    are evaluated on first use: at the fine grid's 800 samples a cycle they cost more than
+    the integration (task T: 0.40 and 0.32 CPU s for 20 cycles of the shipped robot,
+    against 0.17 s for CVODES), and a run the start-up's bisection discards needs only its
+    limits, often on a subset of its samples (:meth:`samples`), the kicked run of a
+    verification only its states. The outputs are kept in ``memo``, which a copy made by
+    ``dataclasses.replace`` shares (they do not depend on the joints' names)."""
+
+    trajectory: np.ndarray = field(repr=False)
+    # shape (n_states + 2, n_samples): the states, then the cumulative joint work and
+    # dissipated energy [J], at t = 0, dt, ...
+    dt: float                         # the sampling step [s]
+    model: SwimmerModel = field(repr=False)
+    parameters: np.ndarray = field(repr=False)
+    samples_per_cycle: int
+    joint_names: tuple[str, ...]
     cycle_speeds: np.ndarray          # cycle-mean resultant speed of every whole cycle [m/s]
     steady: bool
     cycles: int
     distances: np.ndarray = field(default_factory=lambda: np.zeros(0))
     # cycle_distance of each cycle after the first [tolerances]
     creep: float = math.inf           # creep_bound of the distances [tolerances]
+    memo: dict = field(default_factory=dict, repr=False)   # "outputs" once evaluated
 
     def last_changes(self, n: int) -> np.ndarray:
         return relative_changes(self.cycle_speeds)[-n:]
+
+    @property
+    def states(self) -> np.ndarray:
+        """shape (n_states, n_samples)"""
+        return self.trajectory[:-2]
+
+    @property
+    def time(self) -> np.ndarray:
+        return np.arange(self.trajectory.shape[1]) * self.dt
+
+    @property
+    def frequency(self) -> float:
+        return float(self.model.layout.unpack(self.parameters)["frequency"][0])
+
+    @property
+    def outputs(self) -> dict[str, np.ndarray]:
+        """The model's outputs at every sample, by name (evaluated once)."""
+        if "outputs" not in self.memo:
+            self.memo["outputs"] = evaluate_outputs(self.model, self.states, self.parameters)
+        return self.memo["outputs"]
+
+    def samples(self, stride: int = 1) -> Samples:
+        """The run's samples 0, stride, 2 stride, ... (every one: :attr:`outputs`; a coarser
+        subset is evaluated on its own, not kept)."""
+        if stride == 1 or "outputs" in self.memo:
+            outputs = {k: v[:, ::stride] for k, v in self.outputs.items()}
+        else:
+            outputs = evaluate_outputs(self.model, self.states[:, ::stride], self.parameters)
+        return Samples(time=self.time[::stride], outputs=outputs,
+                       work=self.trajectory[-2, ::stride], frequency=self.frequency)
+
+    @cached_property
+    def result(self) -> SimulationResult:
+        """The whole run as a simulation result (outputs and drawing points; built once)."""
+        model, p, states = self.model, self.parameters, self.states
+        n = states.shape[1]
+        return SimulationResult(
+            time=self.time, states=states, outputs=self.outputs,
+            units={o.name: o.unit for o in model.output_info},
+            labels={o.name: o.label for o in model.output_info},
+            work=self.trajectory[-2], dissipated=self.trajectory[-1],
+            frequency=self.frequency, joint_names=tuple(self.joint_names), parameters=p,
+            integrator="cvodes", samples_per_cycle=self.samples_per_cycle,
+            points=map_samples(model.geometry, states, p).reshape(2, -1, n, order="F"))
 
 
 # --------------------------------------------------------------------------- pure criteria
@@ -338,17 +402,8 @@ def settle(model: SwimmerModel, p: np.ndarray, x0: np.ndarray, rule: SettleRule,
         distances.append(cycle_distance(last[:-2], nxt[:-2], nj, rule))
         cycles += 1
     traj = np.hstack([per_cycle[0]] + [b[:, 1:] for b in per_cycle[1:]])
-    s = speeds()
-    states = traj[:-2]
-    n = states.shape[1]
-    pts = np.asarray(model.geometry.map(n)(states, np.tile(p[:, None], (1, n))))
-    res = SimulationResult(
-        time=np.arange(n) * dt, states=states, outputs=evaluate_outputs(model, states, p),
-        units={o.name: o.unit for o in model.output_info},
-        labels={o.name: o.label for o in model.output_info},
-        work=traj[-2], dissipated=traj[-1], frequency=nu, joint_names=tuple(joint_names),
-        parameters=p, integrator="cvodes", samples_per_cycle=samples_per_cycle,
-        points=pts.reshape(2, -1, n, order="F"))
     d = np.array(distances)
-    return Settled(result=res, cycle_speeds=s, steady=steady(), cycles=cycles,
-                   distances=d, creep=creep_bound(d, rule.cycles, rule.max_cycles))
+    return Settled(trajectory=traj, dt=dt, model=model, parameters=p,
+                   samples_per_cycle=samples_per_cycle, joint_names=tuple(joint_names),
+                   cycle_speeds=speeds(), steady=steady(), cycles=cycles, distances=d,
+                   creep=creep_bound(d, rule.cycles, rule.max_cycles))

@@ -306,11 +306,39 @@ def rotate_states(states: np.ndarray, angle: float) -> np.ndarray:
 MAP_CHUNK = 4096   # samples per call of a mapped function: one call over all of a long run's
                    # samples took about 6 kB per sample at its peak (0.67 GB for 100,000),
                    # chunks about 1 kB: the results' own size
+MAP_SMALLEST = 64  # the smallest mapped size: a run's last chunk is padded up to a power of
+                   # two from here to MAP_CHUNK, so a function is mapped at most 7 times
+
+
+# this process's mapped functions: (id(fun), n) -> (fun, fun.map(n)); the entry holds fun, so
+# its id is not reused. Building a map took 0.02-0.1 s (the shipped robot's outputs at 4096),
+# and every run has its own number of samples: built anew for each run, the maps took 0.8 s
+# of the shipped robot's warm optimisation (task T's profile)
+_MAPPED: dict[tuple[int, int], tuple[ca.Function, ca.Function]] = {}
+
+
+def mapped(fun: ca.Function, n: int) -> ca.Function:
+    """``fun.map(n)``, built once per process for each function and size."""
+    entry = _MAPPED.get((id(fun), n))
+    if entry is None or entry[0] is not fun:
+        entry = _MAPPED[(id(fun), n)] = (fun, fun.map(n))
+    return entry[1]
+
+
+def map_size(m: int) -> int:
+    """The mapped size that evaluates a chunk of m <= MAP_CHUNK samples: the next power of
+    two, at least MAP_SMALLEST, at most MAP_CHUNK."""
+    return min(MAP_CHUNK, max(MAP_SMALLEST, 1 << max(0, m - 1).bit_length()))
 
 
 def map_samples(fun: ca.Function, states: np.ndarray, p: np.ndarray) -> np.ndarray:
     """``fun(x, p)`` at every column of ``states``, in chunks of MAP_CHUNK samples, laid out
     as ``fun.map(n_samples)`` lays them out (each sample's output matrix side by side).
+
+    The maps are this process's (:func:`mapped`); a chunk shorter than its map is padded
+    with copies of its last sample, whose outputs are dropped. ``p`` is passed once, not
+    repeated per sample (a map broadcasts an input of the unmapped shape; repeating it cost
+    about as much as the evaluation).
 
     Returns
     -------
@@ -319,13 +347,15 @@ def map_samples(fun: ca.Function, states: np.ndarray, p: np.ndarray) -> np.ndarr
     """
     n, cols = states.shape[1], fun.size2_out(0)
     out = np.empty((fun.size1_out(0), cols * n))
-    mapped = fun.map(min(n, MAP_CHUNK))
+    pc = np.asarray(p, dtype=float).reshape(-1, 1)
     for start in range(0, n, MAP_CHUNK):
         block = states[:, start: start + MAP_CHUNK]
         m = block.shape[1]
-        f = mapped if m == MAP_CHUNK or m == n else fun.map(m)
-        out[:, start * cols: (start + m) * cols] = np.asarray(
-            f(block, np.tile(p[:, None], (1, m))))
+        size = map_size(m)
+        if size > m:
+            block = np.hstack([block, np.repeat(block[:, -1:], size - m, axis=1)])
+        y = np.asarray(mapped(fun, size)(block, pc))
+        out[:, start * cols: (start + m) * cols] = y[:, : m * cols]
     return out
 
 

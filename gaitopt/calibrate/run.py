@@ -195,7 +195,7 @@ def from_rest_figures(problem: Problem, rule: SettleRule) -> dict[str, float]:
                settled_steady=float(run.steady and kicked.steady), settled_cycles=run.cycles,
                settled_last_change_per_cycle=float(np.max(run.last_changes(3))),
                settled_creep_bound=run.creep * rule.orbit_tolerance, kicked_cycles=kicked.cycles,
-               phase_lock_error=phase_lock_error(l_phases(kicked.result.states[:, -1:], nj)[:, 0],
+               phase_lock_error=phase_lock_error(l_phases(kicked.states[:, -1:], nj)[:, 0],
                                                  l_phases(x0[:, None], nj)[:, 0]),
                phase_lock_creep_bound=kicked.creep * rule.phase_tolerance)
     out["phase_lock_error_bound"] = out["phase_lock_error"] + out["phase_lock_creep_bound"]

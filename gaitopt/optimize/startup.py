@@ -34,14 +34,16 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..fromrest import Settled, perturbed_start, settle
-from ..metrics import Samples, evaluate, peak_servo_usage
-from .nlp import GaitNLP, NLPSolution
+from ..metrics import Run, Samples, evaluate, peak_servo_usage
+from .nlp import GaitNLP, Limits, NLPSolution
 from .verify import from_rest_samples, limit_ratios, settle_rule
 
 BISECTIONS = 6           # a within a factor 64^(1/64) ~ 1.07 of the largest that passes
 SLOWEST = 1 / 64         # the slowest rise tried, relative to the robot's rate
 START_BACKOFFS = 2       # re-solves with the limits backed off by a start's excess
 MAX_BACKOFF = 0.5        # the most a path limit is tightened (a fraction of the limit)
+COARSE_SAMPLES = 64      # samples a cycle of the coarse pass over a run from rest
+                         # (start_run): the runs' grid before they moved to the fine one
 
 
 @dataclass(frozen=True)
@@ -75,16 +77,44 @@ def start_violation(nlp: GaitNLP, p: np.ndarray, x_rest: np.ndarray) -> float:
     return start_run(nlp, p, x_rest)[0]
 
 
-def start_run(nlp: GaitNLP, p: np.ndarray, x_rest: np.ndarray) -> tuple[float, Settled]:
+def start_excess(run: Run, limits: Limits) -> float:
+    """Relative violation of the limits over a run's samples (0: within): the servo model's
+    use (:func:`gaitopt.metrics.peak_servo_usage`) and the joint angle, each over its limit,
+    minus 1."""
+    s = Samples.of(run)
+    phi = evaluate({"phi": "peak_joint_angle"}, s)["phi"] / limits.joint_angle
+    use = peak_servo_usage(s, limits.torque, limits.joint_speed, limits.model)
+    return max(0.0, use - 1, phi - 1)
+
+
+def coarse_stride(samples_per_cycle: int) -> int:
+    """The stride of the coarse pass over a run's samples: about COARSE_SAMPLES a cycle."""
+    return max(1, samples_per_cycle // COARSE_SAMPLES)
+
+
+def start_run(nlp: GaitNLP, p: np.ndarray, x_rest: np.ndarray,
+              exact: bool = True) -> tuple[float, Settled]:
     """:func:`start_violation` and the run it measured: the verification's run from rest
     (CPG at the gait's phase biases, until steady), which :func:`gaitopt.optimize.verify.
-    verify` reuses for the chosen rate instead of simulating it again."""
+    verify` reuses for the chosen rate instead of simulating it again.
+
+    ``exact`` False: a run refused on a coarse pass is not evaluated further, and its
+    violation is the coarse pass's (a lower bound; the verdict is the fine grid's). The
+    coarse pass evaluates the limits on every :func:`coarse_stride`-th sample of the fine
+    grid, a subset of its samples: each sampled peak is a maximum over fewer samples, so the
+    coarse violation is at most the fine one, and a run whose coarse violation exceeds the
+    tolerance exceeds it on the fine grid too. A run that passes the coarse pass is
+    evaluated on every sample, so what the fine check refuses is refused, and nothing else.
+    """
     V, L = nlp.spec.verification, nlp.limits
+    spc = from_rest_samples(nlp)
     run = settle(nlp.model, p, perturbed_start(x_rest, nlp.model, p, kick=0.0),
-                 settle_rule(V), samples_per_cycle=from_rest_samples(nlp), rtol=V.rtol)
-    s = Samples.of(run.result)
-    phi = evaluate({"phi": "peak_joint_angle"}, s)["phi"] / L.joint_angle
-    return max(0.0, peak_servo_usage(s, L.torque, L.joint_speed, L.model) - 1, phi - 1), run
+                 settle_rule(V), samples_per_cycle=spc, rtol=V.rtol)
+    if not exact:
+        coarse = start_excess(run.samples(coarse_stride(spc)), L)
+        if coarse > V.constraint:
+            return coarse, run
+    return start_excess(run.samples(), L), run
 
 
 def slowest_start(nlp: GaitNLP, sol: NLPSolution, x_rest: np.ndarray
@@ -111,14 +141,14 @@ def start_within_limits(nlp: GaitNLP, sol: NLPSolution,
     tol = nlp.spec.verification.constraint
     a0 = float(nlp.model.layout.unpack(sol.p)["convergence_rate"][0])
     runs = 1
-    v0, run0 = start_run(nlp, sol.p, x_rest)
+    v0, run0 = start_run(nlp, sol.p, x_rest, exact=False)   # returned only if it passes
     if v0 <= tol:
         return sol, Startup(a0, a0, v0, True, runs), run0
     lo, hi = math.log(a0 * SLOWEST), math.log(a0)    # lo: not yet known to pass
     best = None
     for _ in range(BISECTIONS):
         mid = 0.5 * (lo + hi)
-        v, run = start_run(nlp, with_rate(nlp, sol.p, math.exp(mid)), x_rest)
+        v, run = start_run(nlp, with_rate(nlp, sol.p, math.exp(mid)), x_rest, exact=False)
         runs += 1
         if v <= tol:
             lo, best = mid, (mid, v, run)

@@ -61,7 +61,8 @@ class Verification:
     failures: list[str] = field(default_factory=list)
     orbit: SimulationResult | None = None        # the fine-grid simulation of the optimum
     settled: SimulationResult | None = None      # periodic: from rest until steady
-    kicked: SimulationResult | None = None       # periodic: from rest, phases kicked
+    kicked: Settled | None = None                # periodic: from rest, phases kicked (its
+                                                 # outputs evaluated only if asked for)
     criteria: tuple[Criterion, ...] = ()
 
     def to_dict(self) -> dict:
@@ -209,13 +210,12 @@ def _from_rest(nlp: GaitNLP, sol: NLPSolution, orbit: SimulationResult, x_rest: 
     if nominal is None:
         nominal = settle(model, sol.p, perturbed_start(x_rest, model, sol.p, kick=0.0), rule,
                          samples_per_cycle=spc, joint_names=joint_names, rtol=V.rtol)
-    elif (not np.array_equal(nominal.result.parameters, sol.p)
-          or nominal.result.samples_per_cycle != spc):
+    elif (not np.array_equal(nominal.parameters, sol.p)
+          or nominal.samples_per_cycle != spc):
         raise ValueError("the run from rest given to the verification is not of this "
                          "solution's gait or grid")
     else:
-        nominal = replace(nominal, result=replace(nominal.result,
-                                                  joint_names=tuple(joint_names)))
+        nominal = replace(nominal, joint_names=tuple(joint_names))   # its outputs shared
     kicked = settle(model, sol.p, perturbed_start(x_rest, model, sol.p), rule,
                     samples_per_cycle=spc, joint_names=joint_names, rtol=V.rtol)
     run = nominal.result
@@ -231,7 +231,7 @@ def _from_rest(nlp: GaitNLP, sol: NLPSolution, orbit: SimulationResult, x_rest: 
                                     float(l_phases(run.states[:, -1:], nj)[0, 0]))
     scale = row_scales(rows_orbit, rule.speed_share)
     deviation = float(np.max(diff / scale))
-    lock = phase_lock_error(l_phases(kicked.result.states[:, -1:], nj)[:, 0],
+    lock = phase_lock_error(l_phases(kicked.states[:, -1:], nj)[:, 0],
                             orbit_phase[:, 0])
     # the creep bounds in the figures' units (settle measures them in tolerances)
     orbit_creep, lock_creep = nominal.creep * V.orbit, kicked.creep * V.phase_lock
@@ -250,7 +250,7 @@ def _from_rest(nlp: GaitNLP, sol: NLPSolution, orbit: SimulationResult, x_rest: 
         "settled_orbit_deviation_scaled": deviation,
         "settled_orbit_creep_bound": orbit_creep,
         "settled_orbit_deviation_bound": deviation + orbit_creep,
-        "kicked_cycles": float(kicked.cycles), "kicked_duration_s": float(kicked.result.time[-1]),
+        "kicked_cycles": float(kicked.cycles), "kicked_duration_s": float(kicked.time[-1]),
         "phase_lock_error": lock,
         "phase_lock_creep_bound": lock_creep,
         "phase_lock_error_bound": lock + lock_creep,
@@ -259,7 +259,7 @@ def _from_rest(nlp: GaitNLP, sol: NLPSolution, orbit: SimulationResult, x_rest: 
         "start_peak_joint_angle_over_limit": float(start["phi"]),
         "start_peak_servo_usage": start["servo"],
         "start_limit_violation_rel": max(0.0, max(start.values()) - 1.0)}
-    return nominal.result, kicked.result, figures
+    return run, kicked, figures
 
 
 def _result_on_grid(model, p, traj, dt, joint_names, samples_per_cycle) -> SimulationResult:
