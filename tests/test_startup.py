@@ -5,11 +5,13 @@ function of the rate stands in for the run from rest)."""
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pytest
 
+from gaitopt.fromrest import N_BODY
+from gaitopt.model import cpg as cpg_mod
 from gaitopt.optimize import startup
 from gaitopt.optimize.driver import build_nlp
 
@@ -47,7 +49,7 @@ def test_the_bisection_chooses_what_a_plain_bisection_chooses(nlp, threshold, mo
     tol = nlp.spec.verification.constraint
     simulated = []
 
-    def fake_run(nlp_, p, x_rest):
+    def fake_run(nlp_, p, x_rest, exact=True):
         rate = float(nlp_.model.layout.unpack(p)["convergence_rate"][0])
         simulated.append(rate)
         return (0.0 if rate <= threshold else 0.1 + tol), ("run", rate)
@@ -181,3 +183,68 @@ def test_the_refinement_takes_a_starts_excess_out_in_its_first_resolve(violation
     else:
         assert "start_limit_violation_rel" not in step and step["warm_start"]
         assert step["backoff"]["tau_limit"] == pytest.approx(nodes, rel=1e-12)
+
+
+
+def _peaks(run, name: str, stride: int) -> tuple[float, float]:
+    """max |output| over every sample of a run and over its coarse pass's samples."""
+    y = np.max(np.abs(run.samples().outputs[name]), axis=0)
+    return float(np.max(y)), float(np.max(y[::stride]))
+
+
+@pytest.fixture(scope="module")
+def reference_start():
+    """The shipped max-speed NLP, its reference gait's run from rest (at the robot's rise
+    rate) on the fine grid, and the runs of the two cases: ``tau``, the run itself (its
+    torque peaks during the rise between two coarse samples, 0.1 % above their largest);
+    ``phi``, the run with the CPG's amplitudes r 1 % up at one sample between two coarse
+    samples next to its peak of |phi| (which falls on a coarse sample: over its ~26 cycles
+    the coarse pass's 66.7 a cycle meet every fourth phase of the fine grid's 800)."""
+    nlp, x_rest = build_nlp(make_problem("max_speed.yaml"))
+    _, run = startup.start_run(nlp, nlp.p_ref, x_rest)
+    stride = startup.coarse_stride(run.samples_per_cycle)
+    at = int(np.argmax(np.max(np.abs(run.samples().outputs["phi"]), axis=0))) + stride // 2
+    _, r, _ = cpg_mod.state_slices(nlp.model.topology.n_joints, offset=N_BODY)
+    traj = run.trajectory.copy()
+    traj[r, at] *= 1.01
+    runs = {"tau": run, "phi": replace(run, trajectory=traj, memo={})}
+    return nlp, x_rest, stride, runs
+
+
+@pytest.mark.parametrize("name", ["tau", "phi"])
+def test_the_coarse_pass_refuses_exactly_what_the_fine_grid_refuses(reference_start, name,
+                                                                    monkeypatch):
+    """start_run with ``exact`` False (the bisection's) against the fine grid's verdict, on
+    limits set from a start's own peaks: its torque (under the box model, the joint speed
+    out of reach) or its joint angle peaks at P on the fine grid and at P_c < P on the
+    coarse pass's samples (:func:`reference_start`). A limit L with P_c / L <= 1 + tol <
+    P / L is exceeded only between the coarse samples: refused all the same (the fine
+    grid's violation P / L - 1, evaluated because the coarse pass passed). A limit with
+    P_c / L > 1 + tol is refused by the coarse pass alone, with a violation at most the
+    fine one and the fine grid never evaluated; a limit above the fine peak passes both,
+    with the same violation. The comparisons are exact: the coarse samples are a subset of
+    the fine ones, evaluated by the same compiled function."""
+    nlp, x_rest, stride, runs = reference_start
+    run = runs[name]
+    tol = nlp.spec.verification.constraint
+    fine, coarse = _peaks(run, name, stride)
+    assert stride > 1 and coarse < fine / (1 + 1e-4)      # a peak between coarse samples
+    between = 0.5 * (coarse + fine) / (1 + tol)
+    for limit, refused, decided_coarse in ((between, True, False),
+                                           (coarse / (1 + 2 * tol), True, True),
+                                           (fine / (1 + 0.5 * tol), False, False)):
+        if name == "phi":
+            limits = replace(nlp.limits, joint_angle=limit)
+        else:
+            limits = replace(nlp.limits, torque=limit, joint_speed=1e9, model="box")
+        monkeypatch.setattr(nlp, "limits", limits)
+        fresh = replace(run, memo={})        # nothing evaluated yet
+        monkeypatch.setattr(startup, "settle", lambda *a, **k: fresh)
+        v_fine = startup.start_excess(run.samples(), limits)
+        v_coarse_only = startup.start_excess(run.samples(stride), limits)
+        assert (v_fine > tol) == refused and (v_coarse_only > tol) == decided_coarse, limit
+        v, returned = startup.start_run(nlp, nlp.p_ref, x_rest, exact=False)
+        assert returned is fresh and (v > tol) == refused
+        assert ("outputs" in fresh.memo) == (not decided_coarse)
+        assert v == (v_coarse_only if decided_coarse else v_fine) <= v_fine
+        assert startup.start_run(nlp, nlp.p_ref, x_rest)[0] == v_fine      # exact
