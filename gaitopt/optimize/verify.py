@@ -281,7 +281,11 @@ def from_rest_samples(nlp: GaitNLP) -> int:
     fine grid's, K x ``grid_per_interval``, so that a start's peaks are found as finely as
     the steady cycle's. At 64 a cycle, an unshipped robot's verified start (its CPG's rise)
     peaked at 1.00059 of its servo envelope where 512 a cycle found 1.00154: a coarse grid
-    misses a peak between its samples by more than the constraint tolerance (1e-3)."""
+    misses a peak between its samples by more than the constraint tolerance (1e-3). The
+    start-up's bisection refuses a rate on a coarse pass over these samples first
+    (:func:`gaitopt.optimize.startup.start_run`): a subset's peaks are at most the fine
+    grid's, so what it refuses the fine grid refuses too; what it passes is checked on every
+    sample."""
     return max(64, nlp.K * nlp.spec.verification.grid_per_interval)
 
 
