@@ -250,7 +250,7 @@ class Simulator:
                 # come back as CV_RHSFUNC_FAIL), and raised as Interrupted after the chunk
                 with interrupt.deferred():
                     if self.method == "cvodes":
-                        block = np.asarray(F(x0=xk, p=p)["xf"])
+                        block = call_buffered(F, {"x0": xk, "p": p}, "xf")
                     else:
                         block = np.asarray(F(xk, p, dt))
             except RuntimeError as exc:
@@ -310,18 +310,20 @@ MAP_SMALLEST = 64  # the smallest mapped size: a run's last chunk is padded up t
                    # two from here to MAP_CHUNK, so a function is mapped at most 7 times
 
 
-# this process's mapped functions: (id(fun), n) -> (fun, fun.map(n)); the entry holds fun, so
-# its id is not reused. Building a map took 0.02-0.1 s (the shipped robot's outputs at 4096),
-# and every run has its own number of samples: built anew for each run, the maps took 0.8 s
-# of the shipped robot's warm optimisation (task T's profile)
+# this process's mapped functions: (id(fun), n) -> (fun, its map over n samples); the entry
+# holds fun, so its id is not reused. Building a map took 0.02-0.1 s (the shipped robot's
+# outputs at 4096), and every run has its own number of samples: built anew for each run,
+# the maps took 0.8 s of the shipped robot's warm optimisation (task T's profile)
 _MAPPED: dict[tuple[int, int], tuple[ca.Function, ca.Function]] = {}
 
 
 def mapped(fun: ca.Function, n: int) -> ca.Function:
-    """``fun.map(n)``, built once per process for each function and size."""
+    """``fun(x, p)`` mapped over n samples of x, p the same for all (not repeated: a map's
+    unmapped input), built once per process for each function and size."""
     entry = _MAPPED.get((id(fun), n))
     if entry is None or entry[0] is not fun:
-        entry = _MAPPED[(id(fun), n)] = (fun, fun.map(n))
+        entry = _MAPPED[(id(fun), n)] = (fun, fun.map(f"{fun.name()}_map{n}", "serial", n,
+                                                       [1], []))
     return entry[1]
 
 
@@ -331,14 +333,50 @@ def map_size(m: int) -> int:
     return min(MAP_CHUNK, max(MAP_SMALLEST, 1 << max(0, m - 1).bit_length()))
 
 
+def call_buffered(fun: ca.Function, inputs: dict[str, np.ndarray], output: str) -> np.ndarray:
+    """One output of ``fun`` at numeric inputs (by name; the others zero), evaluated through
+    CasADi's function buffer: the arrays are read and written in place, in column-major
+    order, with none of the conversions to and from CasADi's DM of an ordinary call.
+
+    Why: those conversions cost about 0.1 us per number each way, more than the evaluation
+    itself (task T, the shipped robot: its outputs at 4096 samples 32 ms called, 9.6 ms
+    buffered; a CVODES chunk of 256 samples 2.5 ms against 0.9 ms; the same numbers to the
+    bit). A function with a structural zero in these inputs or this output is called as
+    usual; a failed evaluation raises CasADi's RuntimeError as a call does.
+
+    Returns
+    -------
+    ndarray, shape fun.size_out(output)
+    """
+    i_out = fun.index_out(output)
+    shape = fun.size_out(i_out)
+    if not (fun.sparsity_out(i_out).is_dense()
+            and all(fun.sparsity_in(name).is_dense() for name in inputs)):
+        return np.asarray(fun(**inputs)[output])   # a structural zero: an ordinary call
+    buffer, evaluate = fun.buffer()
+    keep = []                      # the arrays the buffer points into, alive until evaluated
+    for name, value in inputs.items():
+        i = fun.index_in(name)
+        flat = np.asfortranarray(value, dtype=float).ravel(order="F")
+        if flat.size != fun.nnz_in(i):
+            raise ValueError(f"{fun.name()}: input {name} needs {fun.nnz_in(i)} values, "
+                             f"got {flat.size}")
+        keep.append(flat)
+        buffer.set_arg(i, memoryview(flat))
+    out = np.empty(shape[0] * shape[1])
+    buffer.set_res(i_out, memoryview(out))
+    evaluate()
+    return out.reshape(shape, order="F")
+
+
 def map_samples(fun: ca.Function, states: np.ndarray, p: np.ndarray) -> np.ndarray:
     """``fun(x, p)`` at every column of ``states``, in chunks of MAP_CHUNK samples, laid out
     as ``fun.map(n_samples)`` lays them out (each sample's output matrix side by side).
 
-    The maps are this process's (:func:`mapped`); a chunk shorter than its map is padded
-    with copies of its last sample, whose outputs are dropped. ``p`` is passed once, not
-    repeated per sample (a map broadcasts an input of the unmapped shape; repeating it cost
-    about as much as the evaluation).
+    The maps are this process's (:func:`mapped`), evaluated through their buffers
+    (:func:`call_buffered`); a chunk shorter than its map is padded with copies of its last
+    sample, whose outputs are dropped. ``p`` is passed once, not repeated per sample
+    (repeated and converted, it cost about as much as the evaluation).
 
     Returns
     -------
@@ -354,7 +392,8 @@ def map_samples(fun: ca.Function, states: np.ndarray, p: np.ndarray) -> np.ndarr
         size = map_size(m)
         if size > m:
             block = np.hstack([block, np.repeat(block[:, -1:], size - m, axis=1)])
-        y = np.asarray(mapped(fun, size)(block, pc))
+        F = mapped(fun, size)
+        y = call_buffered(F, {F.name_in(0): block, F.name_in(1): pc}, F.name_out(0))
         out[:, start * cols: (start + m) * cols] = y[:, : m * cols]
     return out
 

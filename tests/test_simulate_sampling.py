@@ -35,7 +35,7 @@ def test_maps_are_built_once_per_size(fun, monkeypatch):
     original = ca.Function.map
 
     def counting(self, *args):
-        built.append(args[0])
+        built.append(args[2])               # map(name, parallelization, n, reduce_in, ...)
         return original(self, *args)
 
     monkeypatch.setattr(ca.Function, "map", counting)
