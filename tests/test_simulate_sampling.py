@@ -1,5 +1,6 @@
-"""gaitopt.simulate.map_samples: a function at every sample of a run, by maps cached per size
-(a run's last chunk padded up to a power of two), the parameters passed once."""
+"""gaitopt.simulate's sampling: map_samples (a function at every sample of a run, by maps
+cached per size, a run's last chunk padded up to a power of two, the parameters passed once)
+and call_buffered (CasADi's function buffer, no DM conversions)."""
 
 from __future__ import annotations
 
@@ -8,6 +9,10 @@ import numpy as np
 import pytest
 
 from gaitopt import simulate
+from gaitopt.model.dynamics import build_model
+from gaitopt.model.parameters import Topology
+
+from .conftest import make_problem
 
 
 @pytest.fixture
@@ -45,3 +50,33 @@ def test_maps_are_built_once_per_size(fun, monkeypatch):
     assert sorted(built) == [128, 1024, 4096]
     assert simulate.map_size(1) == simulate.MAP_SMALLEST
     assert simulate.map_size(simulate.MAP_CHUNK) == simulate.MAP_CHUNK
+
+
+def test_buffered_calls_equal_ordinary_calls_and_raise_as_they_do():
+    """call_buffered gives an ordinary call's numbers to the bit, and a failed evaluation
+    (CVODES out of steps) raises the same RuntimeError."""
+    x, p = ca.MX.sym("x", 2), ca.MX.sym("p")
+    dae = {"x": x, "p": p, "ode": ca.vertcat(x[1], -p * x[0])}
+    opts = {"disable_internal_warnings": True}
+    grid = [0.5 * k for k in range(1, 5)]
+    ok = ca.integrator("ok", "cvodes", dae, 0.0, grid, opts)
+    x0, p0 = np.array([1.0, 0.0]), np.array([4.0])
+    np.testing.assert_array_equal(simulate.call_buffered(ok, {"x0": x0, "p": p0}, "xf"),
+                                  np.asarray(ok(x0=x0, p=p0)["xf"]))
+    starved = ca.integrator("starved", "cvodes", dae, 0.0, grid, {**opts, "max_num_steps": 2})
+    with pytest.raises(RuntimeError, match="CV_TOO_MUCH_WORK"):
+        starved(x0=x0, p=p0)
+    with pytest.raises(RuntimeError, match="CV_TOO_MUCH_WORK"):
+        simulate.call_buffered(starved, {"x0": x0, "p": p0}, "xf")
+
+
+def test_a_cvodes_failure_is_a_simulation_error(monkeypatch):
+    """Through the simulator (its chunks evaluated buffered): a run out of steps between two
+    samples is a SimulationError naming the cause, not a crash."""
+    problem = make_problem("paper_fig5.yaml")
+    model = build_model(Topology.of(problem.robot))
+    p = simulate.parameter_vector(problem, model)
+    monkeypatch.setattr(simulate, "MAX_STEPS_PER_SAMPLE", 1)
+    sim = simulate.Simulator(model)
+    with pytest.raises(simulate.SimulationError, match="more than 1 steps"):
+        sim.run(simulate.initial_state(problem, model, p), p, 0.05, 4)
