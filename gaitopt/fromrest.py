@@ -100,11 +100,12 @@ class Settled:
 
     The model's outputs over the run (:attr:`outputs`) and the whole
     :class:`~gaitopt.simulate.SimulationResult` (outputs and drawing points, :attr:`result`)
-    are evaluated on first use: at the fine grid's 800 samples a cycle they cost more than
-    the integration (task T: 0.40 and 0.32 CPU s for 20 cycles of the shipped robot,
-    against 0.17 s for CVODES), and a run the start-up's bisection discards needs only its
-    limits, often on a subset of its samples (:meth:`samples`), the kicked run of a
-    verification only its states. The outputs are kept in ``memo``, which a copy made by
+    are evaluated on first use: at the fine grid's 800 samples a cycle they cost about as
+    much as the integration (task T, 20 cycles of the shipped robot: outputs 0.05 CPU s,
+    drawing points 0.01 s, CVODES 0.05-0.08 s; 0.40 and 0.32 s before the evaluation was
+    buffered, gaitopt.simulate.call_buffered), and a run the start-up's bisection discards
+    needs only its limits, often on a subset of its samples (:meth:`samples`), the kicked
+    run of a verification only its states. The outputs are kept in ``memo``, which a copy made by
     ``dataclasses.replace`` shares (they do not depend on the joints' names)."""
 
     trajectory: np.ndarray = field(repr=False)
