@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
+from gaitopt.optimize import backoff as backoffs
 from gaitopt.optimize import startup
 from gaitopt.optimize.driver import build_nlp
 
@@ -90,34 +91,103 @@ def test_one_simulator_per_model_and_settings_with_a_bounded_cache(nlp):
                                   fresh.run(x0, nlp.p_ref, grids[0], 2))
 
 
+def _ratios(nlp, over: dict[tuple[str, int], float], model: str = "envelope") -> dict:
+    """Per-joint peak ratios (startup.per_joint_ratios' shape) of 0.9 on every joint and
+    limit (0.5 of the joint angle) but those in ``over``: (quantity, joint) -> ratio."""
+    n = nlp.model.topology.n_joints
+    out = {q: np.full(n, 0.5 if q == "phi" else 0.9) for q in
+           ("tau", "dphi", "phi") + (("envelope",) if model == "envelope" else ())}
+    for (q, j), value in over.items():
+        out[q][j] = value
+    return out
+
+
+def _rows(nlp, w, name: str, joint: int | None = None) -> float:
+    """The largest |row| of the NLP's path limit ``name`` (of joint ``joint``) at w."""
+    g = np.asarray(nlp.g_of(w, nlp.Y_fun(w))).ravel()
+    rows = np.asarray(nlp.g_names) == name
+    if joint is not None:
+        rows &= nlp.g_joints == joint
+    return float(np.max(np.abs(g[rows])))
+
+
+def test_the_path_rows_joints_are_the_outputs_rows(nlp):
+    """Every path-limit row carries its joint: joint j's rows of each limit are K
+    samples (one substep) of output row j, each joint's the same count, and a per-joint
+    back-off moves exactly those rows' bounds (the limit's own key every joint's; a
+    joint's key replaces it for that joint); an unknown row name is refused."""
+    n, K = nlp.model.topology.n_joints, nlp.K
+    names = np.asarray(nlp.g_names)
+    for name in ("tau_limit", "dphi_limit", "phi_limit", "envelope_limit"):
+        rows = names == name
+        assert sorted(nlp.g_joints[rows]) == sorted(list(range(n)) * K)
+    assert np.all(nlp.g_joints[~np.isin(names, ["tau_limit", "dphi_limit", "phi_limit",
+                                                "envelope_limit"])] == -1)
+    lbg, ubg = nlp.g_bounds({"envelope_limit": 0.01, "envelope_limit[2]": 0.1,
+                             "tau_limit[0]": 0.2})
+    env, tau = names == "envelope_limit", names == "tau_limit"
+    assert np.all(ubg[env & (nlp.g_joints == 2)] == 0.9)
+    assert np.all(ubg[env & (nlp.g_joints != 2)] == 0.99)
+    assert np.all(ubg[tau & (nlp.g_joints == 0)] == 0.8)
+    assert np.all(-lbg[tau & (nlp.g_joints == 0)] == 0.8)
+    changed = (ubg != nlp.ubg)
+    assert np.array_equal(changed, env | (tau & (nlp.g_joints == 0)))
+    with pytest.raises(ValueError, match="no such path limit"):
+        nlp.g_bounds({"tau_limit[99]": 0.1})
+
+
+def test_the_back_off_algebra():
+    """A joint's key holds its rows' whole back-off: the refinement's increment adds to the
+    limit's key and to each joint's key of it (capped); a start's tightening starts from
+    the row's own back-off (the joint's key, else the limit's)."""
+    b = backoffs.added({"tau_limit": 0.01, "tau_limit[3]": 0.2, "dphi_limit": 0.02},
+                       "tau_limit", 0.005, 0.5)
+    assert b == pytest.approx({"tau_limit": 0.015, "tau_limit[3]": 0.205,
+                               "dphi_limit": 0.02}, rel=1e-12)
+    assert backoffs.added({"tau_limit[3]": 0.499}, "tau_limit", 0.01, 0.5) == {
+        "tau_limit": 0.01, "tau_limit[3]": 0.5}
+    t = backoffs.tightened({"tau_limit": 0.01}, "tau_limit", 4, 1.1, 0.5)
+    assert t["tau_limit[4]"] == pytest.approx(1 - 0.99 / 1.1, rel=1e-12)
+    assert backoffs.of_row(t, "tau_limit", 4) == t["tau_limit[4]"]
+    assert backoffs.of_row(t, "tau_limit", 3) == 0.01
+    assert backoffs.of_row(t, "phi_limit", 3) == 0.0
+    assert backoffs.parse("envelope_limit[12]") == ("envelope_limit", 12)
+    with pytest.raises(ValueError):
+        backoffs.parse("tau_limit[x]")
+
+
 @pytest.mark.parametrize("model", ["envelope", "box"])
-def test_start_backoff_takes_the_starts_excess_out_of_the_limits(nlp, model, monkeypatch):
-    """A start whose peaks exceed the servo limits by rho = 1.08 and stay within the joint
-    angle: the servo rows (the envelope's too under the envelope model, not under the box)
-    are tightened so that (1 - b') = (1 - b) / rho, from the back-off the solution already
-    had, the joint-angle rows not at all; capped at ``most``."""
-    monkeypatch.setattr(startup, "limit_ratios",
-                        lambda run, limits: {"tau": 1.05, "dphi": 0.9, "phi": 0.7,
-                                             "servo": 1.08})
+def test_start_backoff_takes_the_starts_excess_out_joint_by_joint(nlp, model, monkeypatch):
+    """A start exceeding joint 1's torque by 5 % and joint 2's envelope by 8 % (every other
+    joint and limit within): only those rows are tightened, so that (1 - b') = (1 - b) / rho
+    from the row's back-off (the solution's), the envelope only under the envelope model
+    (the box has none); every other key stays as it was; capped at ``most``."""
+    monkeypatch.setattr(startup, "per_joint_ratios", lambda run, limits: _ratios(
+        nlp, {("tau", 1): 1.05, ("envelope", 2): 1.08}, limits.model)
+        if limits.model == "envelope" else _ratios(nlp, {("tau", 1): 1.05}, "box"))
     limited = type(nlp.limits)(nlp.limits.torque, nlp.limits.joint_speed,
                                nlp.limits.joint_angle, model)
     monkeypatch.setattr(nlp, "limits", limited)
     run = type("Run", (), {"result": None})()
     out = startup.start_backoff(nlp, run, {"tau_limit": 0.01}, most=0.5)
-    rows = {"tau_limit", "dphi_limit"} | ({"envelope_limit"} if model == "envelope" else set())
-    assert set(out) == rows
-    assert out["tau_limit"] == pytest.approx(1 - 0.99 / 1.08, rel=1e-12)
-    assert out["dphi_limit"] == pytest.approx(1 - 1 / 1.08, rel=1e-12)
+    keys = {"tau_limit", "tau_limit[1]"} | ({"envelope_limit[2]"} if model == "envelope"
+                                            else set())
+    assert set(out) == keys
+    assert out["tau_limit"] == 0.01
+    assert out["tau_limit[1]"] == pytest.approx(1 - 0.99 / 1.05, rel=1e-12)
+    if model == "envelope":
+        assert out["envelope_limit[2]"] == pytest.approx(1 - 1 / 1.08, rel=1e-12)
     capped = startup.start_backoff(nlp, run, {"tau_limit": 0.49}, most=0.5)
-    assert capped["tau_limit"] == 0.5
+    assert capped["tau_limit[1]"] == 0.5
 
 
 def test_a_start_no_rise_brings_within_limits_changes_the_optimum(monkeypatch):
     """The shipped max-speed problem with a start-up that fails at every rate the first time
-    (its start 6 % over the servo limits) and passes the second: the optimum is re-solved
-    with the servo rows backed off by that excess, recorded as a step of reason 'start from
-    rest'; the re-solved optimum's NLP servo rows stay within the tightened limits (IPOPT's
-    tol 1e-8 on them) and it is slower than the first (f = -speed; a 6 % tighter servo)."""
+    (its start 6 % over joint 2's servo envelope and torque) and passes the second: the
+    optimum is re-solved with joint 2's envelope and torque rows backed off by that excess,
+    recorded as a step of reason 'start from rest'; the re-solved NLP's joint 2 rows stay
+    within the tightened limits (IPOPT's tol 1e-8 on them), the other joints' within the
+    untightened ones, and it is slower than the first (f = -speed)."""
     from gaitopt.optimize import driver
 
     problem = make_problem("max_speed.yaml", optimize={"verification": {
@@ -129,23 +199,24 @@ def test_a_start_no_rise_brings_within_limits_changes_the_optimum(monkeypatch):
     def fake_start(nlp_, sol, x_rest_):
         calls.append(sol)
         within = len(calls) > 1
-        run = type("Run", (), {"result": None})()    # its ratios: limit_ratios below
+        run = type("Run", (), {"result": None})()    # its ratios: per_joint_ratios below
         return sol, startup.Startup(1.0, 20.0, 0.0 if within else 0.06, within, 1), run
 
     monkeypatch.setattr(driver, "start_within_limits", fake_start)
-    monkeypatch.setattr(startup, "limit_ratios",
-                        lambda run, limits: {"tau": 1.06, "dphi": 0.9, "phi": 0.5,
-                                             "servo": 1.06})
+    monkeypatch.setattr(startup, "per_joint_ratios", lambda run, limits: _ratios(
+        nlp, {("tau", 2): 1.06, ("envelope", 2): 1.06}))
     sol, chosen, _, records = driver.start_within_limits_backed_off(
         nlp, first, x_rest, (), lambda text: None)
     assert chosen.within and len(calls) == 2 and calls[1] is sol
     (step,) = records
     assert step["reason"] == "start from rest" and step["success"] and not step["warm_start"]
     b = 1 - 1 / 1.06
-    assert sol.backoff == pytest.approx({"tau_limit": b, "dphi_limit": b,
-                                         "envelope_limit": b}, rel=1e-12)
-    assert driver.servo_use(nlp, sol.w) <= 1 - b + 1e-6
-    assert driver.servo_use(nlp, first.w) > 1 - b + 1e-3    # the first optimum was not
+    assert sol.backoff == pytest.approx({"tau_limit[2]": b, "envelope_limit[2]": b},
+                                        rel=1e-12)
+    for name in ("tau_limit", "envelope_limit"):
+        assert _rows(nlp, sol.w, name, 2) <= 1 - b + 1e-6
+    assert driver.servo_use(nlp, sol.w) <= 1 + 1e-6
+    assert _rows(nlp, first.w, "envelope_limit", 2) > 1 - b + 1e-3   # the first was not
     assert sol.objective > first.objective
 
 
@@ -153,10 +224,11 @@ def test_a_start_no_rise_brings_within_limits_changes_the_optimum(monkeypatch):
 def test_the_refinement_takes_a_starts_excess_out_in_its_first_resolve(violation, monkeypatch):
     """refine_limits with ``start_check``: the shipped max-speed optimum (whose limits
     between the nodes are exceeded by ~0.5 %, so it re-solves) with its slowest start
-    standing 6 % over the servo limits: the first re-solve backs the servo rows off by that
-    excess, 1 - 1 / 1.06, from the point alone, and records the start's violation; the
-    re-solved NLP rows are within the tightened limits. A slowest start asking less than
-    the nodes' back-off (0.2 %) changes nothing: the step is the refinement's own (warm)."""
+    standing 6 % over joint 1's torque and envelope: the first re-solve backs joint 1's
+    torque and envelope rows off by that excess, 1 - 1 / 1.06 (every other row by the
+    nodes' excess), from the point alone, and records the start's violation; the re-solved
+    NLP rows are within the tightened limits. A slowest start asking less than the nodes'
+    back-off (0.2 %) changes nothing: the step is the refinement's own (warm)."""
     from gaitopt.optimize import driver
 
     problem = make_problem("max_speed.yaml", optimize={"verification": {"settle_cycles": 0}})
@@ -164,20 +236,23 @@ def test_the_refinement_takes_a_starts_excess_out_in_its_first_resolve(violation
     first = nlp.solve(driver.initial_guess(nlp, x_rest, 30))
     run = type("Run", (), {"result": None})()
     monkeypatch.setattr(driver, "slowest_start", lambda nlp_, sol, x: (violation, run))
-    monkeypatch.setattr(startup, "limit_ratios",
-                        lambda run_, limits: {"tau": 1 + violation, "dphi": 0.9, "phi": 0.5,
-                                              "servo": 1 + violation})
+    monkeypatch.setattr(startup, "per_joint_ratios", lambda run_, limits: _ratios(
+        nlp, {("tau", 1): 1 + violation, ("envelope", 1): 1 + violation}))
     sol, records = driver.refine_limits(nlp, first, x_rest, (), lambda text: None,
                                         start_check=True)
     step = records[0]
     nodes = max(step["excess"].values())
     assert step["success"] and 0 < nodes < 0.02
+    assert step["backoff"]["tau_limit"] == pytest.approx(nodes, rel=1e-12)
     if violation > nodes:
         b = 1 - 1 / (1 + violation)
         assert step["start_limit_violation_rel"] == violation
-        assert step["backoff"]["tau_limit"] == pytest.approx(b, rel=1e-12)
+        assert step["backoff"]["tau_limit[1]"] == pytest.approx(b, rel=1e-12)
+        assert step["backoff"]["envelope_limit[1]"] == pytest.approx(b, rel=1e-12)
         assert step["iterations"] > 0 and not step["warm_start"]
-        assert driver.servo_use(nlp, sol.w) <= 1 - b + 1e-6
+        for name in ("tau_limit", "envelope_limit"):
+            assert _rows(nlp, sol.w, name, 1) <= 1 - b + 1e-6
+        assert driver.servo_use(nlp, sol.w) <= 1 - nodes + 1e-6
     else:
         assert "start_limit_violation_rel" not in step and step["warm_start"]
-        assert step["backoff"]["tau_limit"] == pytest.approx(nodes, rel=1e-12)
+        assert not any("[" in k for k in step["backoff"])

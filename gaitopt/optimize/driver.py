@@ -21,6 +21,7 @@ from ..shooting import orbit_guess, require_swimming
 from ..fromrest import Settled
 from ..simulate import (SimulationResult, initial_state, parameter_vector,
                         robot_mass, shared_simulator, simulate_parameters)
+from . import backoff as backoffs
 from .nlp import GaitNLP, Limits, Multipliers, NLPSolution
 from ..spec.optimize import SampledStarts
 from .transcription import model_parameters
@@ -485,17 +486,18 @@ def refine_limits(nlp: GaitNLP, sol: NLPSolution, x_rest: np.ndarray,
             for row in REFINED[key]:
                 if row != "envelope_limit" or nlp.limits.model == "envelope":
                     step[row] = max(step.get(row, 0.0), over)
-        for row, over in step.items():
-            backoff[row] = min(MAX_BACKOFF, backoff.get(row, 0.0) + over)
+        for row, over in step.items():       # every joint's rows (the peak is over all)
+            backoff = backoffs.added(backoff, row, over, MAX_BACKOFF)
         start = {}
         if start_check and not records:     # the first re-solve takes out the start's
             v, run = slowest_start(nlp, sol, x_rest)    # excess too, if no rise would
             wanted = (start_backoff(nlp, run, sol.backoff, MAX_BACKOFF)
                       if v > V.constraint else {})
-            if any(b > backoff.get(row, 0.0) for row, b in wanted.items()):
+            now = {k: effective(backoff, k) for k in wanted}
+            if any(b > now[k] for k, b in wanted.items()):
                 start = {"start_limit_violation_rel": v}      # (the start's excess holds
-                for row, b in wanted.items():                 # the nodes' one: max)
-                    backoff[row] = max(backoff.get(row, 0.0), b)
+                for k, b in wanted.items():                   # the nodes' one: max)
+                    backoff[k] = max(now[k], b)
         say(f"refining the limits between the nodes ({len(records) + 1}/"
             f"{V.max_refinements})")
         # a start's back-off (~9 % for the 16-link robot) from the point alone: the warm
@@ -506,6 +508,14 @@ def refine_limits(nlp: GaitNLP, sol: NLPSolution, x_rest: np.ndarray,
             break
         sol = new
     return sol, records
+
+
+def effective(backoff: dict[str, float], key: str) -> float:
+    """The back-off ``backoff`` gives the rows of ``key`` (a limit's, or one joint's of it:
+    gaitopt.optimize.backoff)."""
+    name, joint = backoffs.parse(key)
+    return (backoffs.of_row(backoff, name, joint) if joint is not None
+            else backoff.get(name, 0.0))
 
 
 def solve_warm(nlp: GaitNLP, w: np.ndarray, multipliers: Multipliers | None,
@@ -542,10 +552,10 @@ def start_within_limits_backed_off(nlp: GaitNLP, sol: NLPSolution, x_rest: np.nd
                                    names: tuple[str, ...], say: Callable[[str], None]
                                    ) -> tuple[NLPSolution, Startup, Settled, list[dict]]:
     """The start-up (:func:`gaitopt.optimize.startup.start_within_limits`), and when no rise
-    rate brings the start from rest within the limits, the optimum changed: its servo (or
-    joint-angle) limits backed off by the excess of the start at the slowest rise
-    (:func:`gaitopt.optimize.startup.start_backoff`), re-solved, refined between the nodes
-    and started again, at most :data:`~gaitopt.optimize.startup.START_BACKOFFS` times.
+    rate brings the start from rest within the limits, the optimum changed: the limits the
+    start at the slowest rise exceeds backed off by its excess, joint by joint and limit by
+    limit (:func:`gaitopt.optimize.startup.start_backoff`), re-solved, refined between the
+    nodes and started again, at most :data:`~gaitopt.optimize.startup.START_BACKOFFS` times.
 
     Why a back-off and not a slower rise: the CPG's rise from rest passes through the gait
     with every amplitude scaled by r / R < 1, and such a gait's *steady* cycle can use more

@@ -17,6 +17,7 @@ from ..metrics import METRICS, OBJECTIVES, NLPWindow
 from ..model import cpg as cpg_mod
 from ..model.dynamics import SwimmerModel
 from ..model.parameters import Layout
+from . import backoff as backoffs
 from ..shooting import (BODY, N_BODY_STATES, build_interval, interval_grid, mean_pitch,
                         periodicity, start_position)
 from .derivatives import interval_derivatives, needs_compiling, nlp_derivatives, stage_requests
@@ -180,14 +181,15 @@ class GaitNLP:
         self.C = interval_grid(K, self.periodic, spec.horizon)
         self.Z = shooting.inputs.assemble(x=X[:, :K], theta=lifted)   # node inputs, (n_z, K)
 
-        g, lbg, ubg, names = [], [], [], []
+        g, lbg, ubg, names, joints = [], [], [], [], []
 
-        def add(expr, lo, hi, name):
+        def add(expr, lo, hi, name, joint=-1):
             expr = ca.vec(expr)
             g.append(expr)
             lbg.append(np.full(expr.numel(), lo))
             ubg.append(np.full(expr.numel(), hi))
             names.extend([name] * expr.numel())
+            joints.extend([joint] * expr.numel())
 
         # Lifting: each interval gets its own copy of theta, tied by linear equalities, so
         # the Hessian is block-diagonal over the intervals (casiopeia issue 8).
@@ -195,12 +197,13 @@ class GaitNLP:
         add(out["x_next"] - X[:, 1:], 0, 0, "continuity")
         scale = {"tau": limits.torque, "dphi": limits.joint_speed, "phi": limits.joint_angle}
         for qty in LIMITED:                      # every substep start of every interval
-            for row in shooting.path_rows(out["path"], qty):
-                add(row / scale[qty], -1, 1, f"{qty}_limit")
+            for j, row in enumerate(shooting.path_rows(out["path"], qty)):   # row j: joint j
+                add(row / scale[qty], -1, 1, f"{qty}_limit", j)
         if limits.model == "envelope":           # the DC servo's torque-speed line
-            for tau, dphi in zip(shooting.path_rows(out["path"], "tau"),
-                                 shooting.path_rows(out["path"], "dphi")):
-                add(tau / limits.torque + dphi / limits.joint_speed, -1, 1, "envelope_limit")
+            for j, (tau, dphi) in enumerate(zip(shooting.path_rows(out["path"], "tau"),
+                                                shooting.path_rows(out["path"], "dphi"))):
+                add(tau / limits.torque + dphi / limits.joint_speed, -1, 1, "envelope_limit",
+                    j)
         moment = shooting.path_rows(out["path"], "M_Theta")[0]   # (substeps, K)
 
         body = slice(0, N_BODY_STATES)
@@ -253,6 +256,7 @@ class GaitNLP:
         self.metric_names = list(NLP_METRICS)
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
         self.g_names = names
+        self.g_joints = np.array(joints)         # a path row's joint; -1: not a path row
         self._solvers: dict[tuple, tuple[ca.Function, SolverMonitor]] = {}
         self._interval_derivatives: tuple[ca.Function, ca.Function] | None = None
         self.build_time = time.perf_counter() - t0
@@ -375,11 +379,18 @@ class GaitNLP:
 
     def g_bounds(self, backoff: dict[str, float] | None = None
                  ) -> tuple[np.ndarray, np.ndarray]:
-        """The constraints' bounds, the scaled path limits of each name in ``backoff``
-        (e.g. {'tau_limit': 0.004}) tightened from +-1 to +-(1 - backoff)."""
+        """The constraints' bounds, the scaled path limits named in ``backoff`` tightened
+        from +-1 to +-(1 - b): a limit's rows for every joint (``{'tau_limit': 0.004}``) or
+        for one joint (``{'envelope_limit[9]': 0.09}``, which replaces the limit's own key
+        for that joint; gaitopt.optimize.backoff)."""
         lbg, ubg = self.lbg.astype(float), self.ubg.astype(float)   # copies
-        for name, b in (backoff or {}).items():
-            rows = np.array([n == name for n in self.g_names])
+        names = np.array(self.g_names)
+        for k, b in sorted((backoff or {}).items(),           # a limit's key, then its joints'
+                           key=lambda item: backoffs.parse(item[0])[1] is not None):
+            name, joint = backoffs.parse(k)
+            rows = (names == name) & ((self.g_joints == joint) if joint is not None else True)
+            if not rows.any():
+                raise ValueError(f"back-off {k!r}: no such path limit rows in this NLP")
             lbg[rows], ubg[rows] = -(1 - b), 1 - b
         return lbg, ubg
 

@@ -17,6 +17,7 @@ than the optimum's (measured on the 16-link max-speed optimum of bench_coldstart
 amplitudes, 0.993 at full amplitude; its start 2.09 at the robot's a, 1.49 at a/8, 1.092 at
 a/64, peaking mid-rise, 36 cycles in). Then the optimum must change:
 :func:`start_backoff` tightens the NLP's limits by the start's excess at the slowest rise,
+joint by joint and limit by limit (only the rows the start exceeds, each by its own excess),
 for a re-solve (gaitopt.optimize.driver.start_within_limits_backed_off).
 
 The mechanism: the largest a <= the robot's whose start from rest (the verification's run,
@@ -35,8 +36,10 @@ import numpy as np
 
 from ..fromrest import Settled, perturbed_start, settle
 from ..metrics import Samples, evaluate, peak_servo_usage
-from .nlp import GaitNLP, NLPSolution
-from .verify import from_rest_samples, limit_ratios, settle_rule
+from ..simulate import SimulationResult
+from . import backoff as backoffs
+from .nlp import GaitNLP, Limits, NLPSolution
+from .verify import from_rest_samples, settle_rule
 
 BISECTIONS = 6           # a within a factor 64^(1/64) ~ 1.07 of the largest that passes
 SLOWEST = 1 / 64         # the slowest rise tried, relative to the robot's rate
@@ -137,19 +140,42 @@ def start_within_limits(nlp: GaitNLP, sol: NLPSolution,
 
 def start_backoff(nlp: GaitNLP, run: Settled, backoff: dict[str, float],
                   most: float = MAX_BACKOFF) -> dict[str, float]:
-    """The path-limit back-off that takes a start's excess out: ``backoff`` (the one the
-    solution was solved with) with each limit the start ``run`` exceeds tightened by the
-    start's peak ratio rho > 1 to it, 1 - b' = (1 - b) / rho (at most ``most``): the servo
-    rows (torque, joint speed and, under the envelope model, the envelope) by the servo use,
-    the joint-angle rows by the joint angle. Assumes, as a first step, that the start's peak
-    scales with the limits the orbit is held to; the caller checks the re-solved start."""
-    ratios = limit_ratios(run.result, nlp.limits)
-    rows = {"servo": ("tau_limit", "dphi_limit")
-            + (("envelope_limit",) if nlp.limits.model == "envelope" else ()),
-            "phi": ("phi_limit",)}
+    """The path-limit back-off that takes a start's excess out, joint by joint and limit by
+    limit: ``backoff`` (the one the solution was solved with) with each joint's rows of each
+    limit the start ``run`` exceeds (:data:`START_LIMITS`: torque, joint speed, joint angle
+    and, under the envelope model, the envelope) tightened by the start's own peak ratio
+    rho > 1 to that limit at that joint, 1 - b' = (1 - b) / rho (at most ``most``;
+    gaitopt.optimize.backoff.tightened); every other row keeps its back-off. Assumes, as a
+    first step, that a joint's start peak scales with the limit its orbit is held to; the
+    caller checks the re-solved start.
+
+    Why per joint: the 16-link robot's start exceeds joint 9's envelope alone (its other
+    joints and limits are within); backing off every joint's servo by joint 9's excess took
+    5.4 % of its speed (1.195 to 1.131 m/s, README "Gait optimisation")."""
     out = dict(backoff)
-    for key, names in rows.items():
-        if ratios[key] > 1:
-            for row in names:
-                out[row] = min(most, 1 - (1 - out.get(row, 0.0)) / ratios[key])
+    for quantity, ratios in per_joint_ratios(run.result, nlp.limits).items():
+        for joint, ratio in enumerate(ratios):
+            if ratio > 1:
+                out = backoffs.tightened(out, START_LIMITS[quantity], joint, float(ratio),
+                                         most)
+    return out
+
+
+# a start's peak over a limit, per joint (per_joint_ratios) -> the NLP's rows of that limit
+START_LIMITS = {"tau": "tau_limit", "dphi": "dphi_limit", "phi": "phi_limit",
+                "envelope": "envelope_limit"}
+
+
+def per_joint_ratios(run: SimulationResult, limits: Limits) -> dict[str, np.ndarray]:
+    """A run's peak over each limit, per joint (each shape (n_joints,); 1 is on the limit):
+    ``tau`` max |tau_j| / tau_s, ``dphi`` max |dphi_j| / omega_0, ``phi`` max |phi_j| /
+    phi_max and, under the envelope model, ``envelope`` max |tau_j / tau_s + dphi_j /
+    omega_0| (the rows of gaitopt.metrics.servo_usage, joint by joint). Row j is joint j of
+    the model's outputs, the joint of the NLP's path rows j (GaitNLP.g_joints)."""
+    s = Samples.of(run)
+    u, v = s.outputs["tau"] / limits.torque, s.outputs["dphi"] / limits.joint_speed
+    out = {"tau": np.max(np.abs(u), axis=1), "dphi": np.max(np.abs(v), axis=1),
+           "phi": np.max(np.abs(s.outputs["phi"]), axis=1) / limits.joint_angle}
+    if limits.model == "envelope":
+        out["envelope"] = np.max(np.abs(u + v), axis=1)
     return out
