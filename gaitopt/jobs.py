@@ -28,6 +28,7 @@ from .calibrate import check_robot_output, load_calibration, robot_file_text, \
     written_by_calibrate
 from .check import check
 from .codegen import cache_dir, cache_info, clear_cache
+from .optimize.heading import notice as tail_notice
 from .output import Outputs, Target, default_folder, named_target
 from . import spec
 from .spec import is_study, load_robot
@@ -215,11 +216,13 @@ def optimize_job(problem_file: str, out: str | None = None,
             + (f", {result.compile_time:.1f} s compiling" if result.compile_time >= 0.5 else "")
             + (f" (best of {len(result.starts)} starts)" if len(result.starts) > 1 else "")
             + f" -> {shown}")
+    notices = [("out", f"{problem.name}: notice: start {i + 1}: {tail_notice(r['tail_first'])}")
+               for i, r in enumerate(result.starts) if "tail_first" in r]
     if not result.verification.verified:
-        return Outcome.of(True, ("out", line), (
+        return Outcome.of(True, *notices, ("out", line), (
             "error", f"{problem_file}: solved but NOT verified by simulation: "
                      + "; ".join(result.verification.failures)))
-    return Outcome.of(False, ("out", line))
+    return Outcome.of(False, *notices, ("out", line))
 
 
 def sweep_job(problem_file: str, out: str | None = None, execution: Execution = Execution(),

@@ -22,6 +22,7 @@ from ..fromrest import Settled
 from ..simulate import (SimulationResult, initial_state, parameter_vector,
                         robot_mass, shared_simulator, simulate_parameters)
 from . import backoff as backoffs
+from .heading import forward_start, notice
 from .nlp import GaitNLP, Limits, Multipliers, NLPSolution
 from ..spec.optimize import SampledStarts
 from .transcription import model_parameters
@@ -361,6 +362,12 @@ def run(problem: Problem, callback: Callable[[int, float, float], None] | None =
         say("solving" if len(starts) == 1 else
             f"solving from start {i + 1}/{len(starts)} ({_describe(override)})")
         w = w_first if i == 0 else initial_guess(nlp, x_rest, settle, p0)
+        tail = None
+        if i > 0 or warm is None:           # (a warm start is an earlier optimum's orbit)
+            w, tail = forward_start(nlp, w, p0,
+                                    lambda p: initial_guess(nlp, x_rest, settle, p))
+            if tail is not None:
+                say(notice(tail))
         attempts = solve_warm(nlp, w, duals if i == 0 else None, callback=callback,
                               normalise_at=w0)
         solutions.append(attempts[-1])
@@ -370,6 +377,7 @@ def run(problem: Problem, callback: Callable[[int, float, float], None] | None =
                         "iterations": sum(a.iterations for a in attempts),
                         "solve_time_s": sum(a.solve_time for a in attempts),
                         "objective": s.objective, "speed": s.metrics.get("speed"),
+                        **({"tail_first": tail} if tail is not None else {}),
                         **({"warm_start": note + (
                             "; from them IPOPT failed, solved again from the point alone"
                             if len(attempts) > 1 else "")} if i == 0 and note else {})})
