@@ -406,3 +406,85 @@ def test_a_guess_beyond_the_servo_limits_is_slowed_within_them():
     assert servo_use(weak, w) <= 1
     assert nu < nu_ref * math.sqrt(FEASIBLE_MARGIN / 2)  # slowed by at least sqrt(use)
     np.testing.assert_array_equal(initial_guess(nlp, x_rest, 20), w_ok)
+
+
+# a gait whose body wave runs towards the head: it swims tail first (tests/test_verification.py)
+TAIL_FIRST = {"gait": {"phase_lags": [-1.1, -1.1, -1.1]},
+              "optimize": {"variables": {"phase_lags": {"min": -3.1416, "max": 3.1416}}}}
+
+
+def test_a_start_swimming_tail_first_ends_at_zero_speed_unless_mirrored():
+    """Why a tail-first start fails (gaitopt.optimize.heading): its level guess is the orbit
+    turned by pi, which the heading row excludes, and IPOPT stops where the orbit's net
+    displacement is zero, at a mean pitch that is not a multiple of pi: there a speed change
+    moves the displacement along its own direction, which the level row forbids (a KKT point
+    of the max-speed NLP). IPOPT reports success there; its speed is zero to IPOPT's tol 1e-8
+    (1e-16 measured). The mirrored start (the driver's remedy) swims head first."""
+    from gaitopt.optimize import heading
+    from gaitopt.shooting import BODY
+
+    nlp, x_rest = build_nlp(make_problem("max_speed.yaml", **TAIL_FIRST))
+    w = initial_guess(nlp, x_rest, 30)
+    assert heading.tail_first(nlp, w) and heading.forward_distance(nlp, w) < -0.05
+    sol = nlp.solve(w)
+    assert sol.success and abs(sol.metrics["speed"]) < 1e-6
+    pitch = float(np.mean(sol.states[BODY["Theta"], :-1]))
+    assert abs(math.sin(pitch)) > 0.1            # not level-and-moving: stationary
+    p = heading.mirrored(nlp, nlp.p_ref)
+    assert nlp.tl.unpack(nlp.theta_from_p(p))["phase_lags"] == pytest.approx([1.1] * 3)
+    mirror = initial_guess(nlp, x_rest, 30, p)
+    assert not heading.tail_first(nlp, mirror) and heading.forward_distance(nlp, mirror) > 0.05
+
+
+def test_the_mirror_stays_within_the_phase_bounds():
+    """Negated lags shifted by 2 pi into their bounds, or no mirror at all when they cannot
+    be (the shipped bounds [0, pi]); the fins' phase negated when its bounds allow, kept
+    when it is fixed; a head-first guess is solved as it is (no note)."""
+    from gaitopt.optimize import heading
+
+    wide = build_nlp(make_problem("max_speed.yaml", gait={"phase_lags": [-1.1, 2.0, -3.0]},
+                                  optimize={"variables": {"phase_lags": {"min": -1.5,
+                                                                         "max": 4.5}}}))[0]
+    p = heading.mirrored(wide, wide.p_ref)
+    theta = wide.tl.unpack(wide.theta_from_p(p))
+    assert theta["phase_lags"] == pytest.approx([1.1, -2.0 + 2 * math.pi, 3.0])
+    fixed = build_nlp(make_problem("max_speed.yaml", gait={"phase_lags": [-1.1] * 3},
+                                   optimize={"variables": {
+                                       "phase_lags": {"min": -3.1416, "max": 3.1416},
+                                       "fin_phase": {"fixed": True}}}))[0]
+    ref = fixed.tl.unpack(fixed.theta_from_p(fixed.p_ref))
+    theta = fixed.tl.unpack(fixed.theta_from_p(heading.mirrored(fixed, fixed.p_ref)))
+    assert theta["phase_lags"] == pytest.approx([1.1] * 3)
+    assert theta["fin_phase"] == ref["fin_phase"]
+    shipped, x_rest = build_nlp(make_problem("max_speed.yaml", gait={"phase_lags": [0.5] * 3}))
+    assert heading.mirrored(shipped, shipped.p_ref) is None
+    w = initial_guess(shipped, x_rest, 30)
+    assert heading.forward_start(shipped, w, shipped.p_ref, lambda p: 1 / 0) == (w, None)
+
+
+def test_a_tail_first_start_is_mirrored_with_a_notice_and_verified(tmp_path, capsys, max_speed):
+    """`gaitopt optimize` from the gait of reversed lags (bounds widened to [-pi, pi]): one
+    notice line says the start swims tail first and was mirrored, the optimum is verified by
+    the same checks (from rest head first, settled speed, limits) and is the shipped
+    problem's (its gait is the mirror; 2e-3 relative, the spread between local solves of one
+    optimum: test_periodic_max_speed_does_not_depend_on_its_start)."""
+    raw = yaml.safe_load((PROBLEMS / "max_speed.yaml").read_text())
+    raw["robot"] = str((PROBLEMS / raw["robot"]).resolve())
+    raw["gait"].update(TAIL_FIRST["gait"])
+    raw["optimize"]["variables"].update(TAIL_FIRST["optimize"]["variables"])
+    path = tmp_path / "tail_first.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    code = main(["optimize", str(path), "--out", str(tmp_path / "out"), "--quiet",
+                 "--no-animation"])
+    out = capsys.readouterr().out.splitlines()
+    assert code == 0
+    notices = [line for line in out if "notice" in line]
+    assert len(notices) == 1 and "swims tail first" in notices[0] and "mirrored" in notices[0]
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["status"] == "verified"
+    note = summary["starts"][0]["tail_first"]
+    assert note["mirrored"] and note["mirrored_phase_lags"] == pytest.approx([1.1] * 3)
+    assert summary["verification"]["figures"]["settled_forward_speed"] > 0
+    shipped = max_speed[2]["comparison"]["optimised"]["forward_speed"]
+    assert summary["comparison"]["optimised"]["forward_speed"] == pytest.approx(shipped,
+                                                                                rel=2e-3)
