@@ -203,6 +203,7 @@ def test_a_start_no_rise_brings_within_limits_changes_the_optimum(monkeypatch):
         return sol, startup.Startup(1.0, 20.0, 0.0 if within else 0.06, within, 1), run
 
     monkeypatch.setattr(driver, "start_within_limits", fake_start)
+    monkeypatch.setattr(driver, "slowest_start", lambda nlp_, sol_, x: (0.0, None))
     monkeypatch.setattr(startup, "per_joint_ratios", lambda run, limits: _ratios(
         nlp, {("tau", 2): 1.06, ("envelope", 2): 1.06}))
     sol, chosen, _, records = driver.start_within_limits_backed_off(
@@ -210,6 +211,7 @@ def test_a_start_no_rise_brings_within_limits_changes_the_optimum(monkeypatch):
     assert chosen.within and len(calls) == 2 and calls[1] is sol
     (step,) = records
     assert step["reason"] == "start from rest" and step["success"] and not step["warm_start"]
+    assert step["per_joint"]
     b = 1 - 1 / 1.06
     assert sol.backoff == pytest.approx({"tau_limit[2]": b, "envelope_limit[2]": b},
                                         rel=1e-12)
@@ -218,6 +220,49 @@ def test_a_start_no_rise_brings_within_limits_changes_the_optimum(monkeypatch):
     assert driver.servo_use(nlp, sol.w) <= 1 + 1e-6
     assert _rows(nlp, first.w, "envelope_limit", 2) > 1 - b + 1e-3   # the first was not
     assert sol.objective > first.objective
+
+
+def test_the_last_start_backoff_scales_the_whole_gait(monkeypatch):
+    """A start that no rise brings within limits before, between and after the back-offs
+    (its slowest rise 6 % over joint 2's envelope every time): the first back-off is joint
+    2's envelope alone; then the slowest rise alone is run (no bisection: it fails, so no
+    rate would pass) and the last back-off tightens every joint's servo rows by 6 % from
+    their own back-offs (joint 2's envelope twice over); the result stays not within."""
+    from gaitopt.optimize import driver
+
+    problem = make_problem("max_speed.yaml", optimize={"verification": {
+        "settle_cycles": 0, "max_refinements": 0}})
+    nlp, x_rest = build_nlp(problem)
+    first = nlp.solve(driver.initial_guess(nlp, x_rest, 30))
+    bisections, slowest = [], []
+    run = type("Run", (), {"result": None})()
+
+    def fake_start(nlp_, sol, x_rest_):
+        bisections.append(sol)
+        return sol, startup.Startup(0.3, 20.0, 0.06, False, 7), run
+
+    def fake_slowest(nlp_, sol, x_rest_):
+        slowest.append(sol)
+        return 0.06, run
+
+    monkeypatch.setattr(driver, "start_within_limits", fake_start)
+    monkeypatch.setattr(driver, "slowest_start", fake_slowest)
+    monkeypatch.setattr(startup, "per_joint_ratios", lambda run_, limits: _ratios(
+        nlp, {("envelope", 2): 1.06}))
+    sol, chosen, _, records = driver.start_within_limits_backed_off(
+        nlp, first, x_rest, (), lambda text: None)
+    assert startup.START_BACKOFFS == 2 and len(records) == 2
+    assert len(bisections) == 2 and len(slowest) == 1 and not chosen.within
+    assert [r["per_joint"] for r in records] == [True, False]
+    b = 1 - 1 / 1.06
+    assert records[0]["backoff"] == pytest.approx({"envelope_limit[2]": b}, rel=1e-12)
+    assert records[1]["backoff"] == pytest.approx({
+        "envelope_limit[2]": 1 - (1 - b) / 1.06, "envelope_limit": b, "tau_limit": b,
+        "dphi_limit": b}, rel=1e-12)
+    assert sol.backoff == records[1]["backoff"]
+    assert _rows(nlp, sol.w, "envelope_limit", 2) <= 1 - records[1]["backoff"][
+        "envelope_limit[2]"] + 1e-6
+    assert driver.servo_use(nlp, sol.w) <= 1 - b + 1e-6
 
 
 @pytest.mark.parametrize("violation", [0.06, 0.002])

@@ -8,7 +8,8 @@ back-off is a flat mapping, JSON as it stands (``summary.json``'s refinement rec
 
 - ``"tau_limit": b``: every joint's rows of that limit;
 - ``"tau_limit[9]": b``: joint 9's rows only; for that joint it replaces the limit's own key
-  (it holds that row's whole back-off, :func:`tightened`).
+  (it holds that row's whole back-off, :func:`tightened`); a change to every joint's rows
+  changes it too (:func:`added`, :func:`scaled`).
 
 The refinement between the nodes backs a limit off for every joint (:func:`added`: the fine
 grid's peak, taken over all joints); a start from rest's excess is taken out joint by joint
@@ -60,4 +61,15 @@ def tightened(backoff: Mapping[str, float], name: str, joint: int, ratio: float,
     ``most`` (the row's peak, if it scales with the limit, then lands on the old limit)."""
     out = dict(backoff)
     out[key(name, joint)] = min(most, 1 - (1 - of_row(backoff, name, joint)) / ratio)
+    return out
+
+
+def scaled(backoff: Mapping[str, float], name: str, ratio: float, most: float
+           ) -> dict[str, float]:
+    """``backoff`` with every joint's rows of limit ``name`` tightened by a peak ``ratio``
+    > 1: 1 - b' = (1 - b) / ratio for its own key and each joint's key of it (each from its
+    own b), at most ``most``."""
+    out = dict(backoff)
+    for k in [name] + [k for k in out if k != name and parse(k)[0] == name]:
+        out[k] = min(most, 1 - (1 - out.get(k, 0.0)) / ratio)
     return out

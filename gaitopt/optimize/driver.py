@@ -26,8 +26,8 @@ from .heading import forward_start, notice
 from .nlp import GaitNLP, Limits, Multipliers, NLPSolution
 from ..spec.optimize import SampledStarts
 from .transcription import model_parameters
-from .startup import (MAX_BACKOFF, START_BACKOFFS, Startup, slowest_start,
-                      start_backoff, start_within_limits)
+from .startup import (MAX_BACKOFF, SLOWEST, START_BACKOFFS, Startup, slowest_start,
+                      start_backoff, start_within_limits, with_rate)
 from .verify import Verification, verify
 from .warm_start import WarmStart, nlp_shape, read_warm_start, warm_guess
 
@@ -563,7 +563,13 @@ def start_within_limits_backed_off(nlp: GaitNLP, sol: NLPSolution, x_rest: np.nd
     rate brings the start from rest within the limits, the optimum changed: the limits the
     start at the slowest rise exceeds backed off by its excess, joint by joint and limit by
     limit (:func:`gaitopt.optimize.startup.start_backoff`), re-solved, refined between the
-    nodes and started again, at most :data:`~gaitopt.optimize.startup.START_BACKOFFS` times.
+    nodes and started again, at most :data:`~gaitopt.optimize.startup.START_BACKOFFS` times,
+    the last time for every joint (the whole gait scaled back by the start's largest servo
+    use: a single joint's start peak follows its own limit only partly, so back-offs joint
+    by joint shrink the excess by about half a round, measured on the 16-link robot, where
+    the whole gait's took it out at once). Between two back-offs the start at the slowest
+    rise is run first (one run): if it still fails, no rate would pass, and the next
+    back-off follows without the bisection.
 
     Why a back-off and not a slower rise: the CPG's rise from rest passes through the gait
     with every amplitude scaled by r / R < 1, and such a gait's *steady* cycle can use more
@@ -575,21 +581,31 @@ def start_within_limits_backed_off(nlp: GaitNLP, sol: NLPSolution, x_rest: np.nd
     each back-off's re-solves (``reason``: ``start from rest``)."""
     sol, chosen, run = start_within_limits(nlp, sol, x_rest)
     records: list[dict] = []
+    tol = nlp.spec.verification.constraint
     for i in range(START_BACKOFFS):
         if chosen.within or not sol.success:
             break
-        backoff = start_backoff(nlp, run, sol.backoff, MAX_BACKOFF)
-        say(f"backing the limits off by the start's excess ({i + 1}/{START_BACKOFFS})")
+        last = i == START_BACKOFFS - 1     # the whole gait's back-off (start_backoff)
+        backoff = start_backoff(nlp, run, sol.backoff, MAX_BACKOFF, per_joint=not last)
+        say(f"backing the limits off by the start's excess ({i + 1}/{START_BACKOFFS}"
+            + (", every joint" if last else ", the joints it exceeds") + ")")
         # from the point alone: a warm start (barrier 1e-6) suits the refinement's small
         # back-offs, not this one's (the 16-link optimum's 9.2 %: the warm start gave up
         # after its 100 iterations, and 121 from the point followed)
         new, record = resolve_backed_off(nlp, sol, backoff, warm=False)
-        records.append({"reason": "start from rest",
+        records.append({"reason": "start from rest", "per_joint": not last,
                         "start_limit_violation_rel": chosen.start_violation_rel, **record})
         if not new.success:
             break
         new, more = refine_limits(nlp, new, x_rest, names, say)
         records += more
+        if not last:                  # another back-off may follow: its slowest rise first
+            v, slow = slowest_start(nlp, new, x_rest)     # (one run; the bisection only
+            if v > tol:                                   # if that passes)
+                a0 = float(nlp.model.layout.unpack(new.p)["convergence_rate"][0])
+                sol = replace(new, p=with_rate(nlp, new.p, a0 * SLOWEST))
+                chosen, run = Startup(a0 * SLOWEST, a0, v, False, 1), slow
+                continue
         say("slowing the CPG's rise until its start from rest is within limits")
         sol, chosen, run = start_within_limits(nlp, new, x_rest)
     return sol, chosen, run, records

@@ -139,25 +139,45 @@ def start_within_limits(nlp: GaitNLP, sol: NLPSolution,
 
 
 def start_backoff(nlp: GaitNLP, run: Settled, backoff: dict[str, float],
-                  most: float = MAX_BACKOFF) -> dict[str, float]:
-    """The path-limit back-off that takes a start's excess out, joint by joint and limit by
-    limit: ``backoff`` (the one the solution was solved with) with each joint's rows of each
-    limit the start ``run`` exceeds (:data:`START_LIMITS`: torque, joint speed, joint angle
-    and, under the envelope model, the envelope) tightened by the start's own peak ratio
-    rho > 1 to that limit at that joint, 1 - b' = (1 - b) / rho (at most ``most``;
-    gaitopt.optimize.backoff.tightened); every other row keeps its back-off. Assumes, as a
-    first step, that a joint's start peak scales with the limit its orbit is held to; the
-    caller checks the re-solved start.
+                  most: float = MAX_BACKOFF, per_joint: bool = True) -> dict[str, float]:
+    """The path-limit back-off that takes a start's excess out: ``backoff`` (the one the
+    solution was solved with) with the rows the start ``run`` exceeds tightened by the
+    start's peak ratio rho > 1 to them, 1 - b' = (1 - b) / rho from each row's own back-off
+    (at most ``most``; gaitopt.optimize.backoff):
 
-    Why per joint: the 16-link robot's start exceeds joint 9's envelope alone (its other
-    joints and limits are within); backing off every joint's servo by joint 9's excess took
-    5.4 % of its speed (1.195 to 1.131 m/s, README "Gait optimisation")."""
+    - ``per_joint``: joint by joint and limit by limit: each joint's rows of each limit the
+      start exceeds at that joint (:data:`START_LIMITS`: torque, joint speed, joint angle
+      and, under the envelope model, the envelope), by its own ratio; every other row keeps
+      its back-off;
+    - else every joint's servo rows (torque, joint speed, the envelope under the envelope
+      model) by the start's largest servo use, and every joint's joint-angle rows by its
+      largest joint angle ratio: the whole gait scaled back.
+
+    Assumes that the start's peak scales with the limit its orbit is held to; the caller
+    checks the re-solved start. It does so for the whole gait (the 16-link robot's start
+    10.7 % over its envelope; all servo rows backed off by that, its re-solved start
+    0.34 % inside) and less for one joint: backing off only joint 9's envelope (the only
+    row its start exceeded) by its 10.7 % left 1.85 %, as the joint's start peak followed
+    its limit by ~0.8 of the change and its neighbour 8 took some up; a second round left
+    0.90 %, a third 0.58 % (README "Gait optimisation": why the driver's last round is the
+    whole gait's)."""
+    ratios = per_joint_ratios(run.result, nlp.limits)
     out = dict(backoff)
-    for quantity, ratios in per_joint_ratios(run.result, nlp.limits).items():
-        for joint, ratio in enumerate(ratios):
-            if ratio > 1:
-                out = backoffs.tightened(out, START_LIMITS[quantity], joint, float(ratio),
-                                         most)
+    if per_joint:
+        for quantity, values in ratios.items():
+            for joint, ratio in enumerate(values):
+                if ratio > 1:
+                    out = backoffs.tightened(out, START_LIMITS[quantity], joint,
+                                             float(ratio), most)
+        return out
+    servo = max(float(np.max(ratios[q])) for q in ratios if q != "phi")
+    rows = {"servo": (servo, ("tau_limit", "dphi_limit")
+                      + (("envelope_limit",) if nlp.limits.model == "envelope" else ())),
+            "phi": (float(np.max(ratios["phi"])), ("phi_limit",))}
+    for ratio, names in rows.values():
+        if ratio > 1:
+            for name in names:
+                out = backoffs.scaled(out, name, ratio, most)
     return out
 
 
