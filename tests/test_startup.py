@@ -226,8 +226,9 @@ def test_the_last_start_backoff_scales_the_whole_gait(monkeypatch):
     """A start that no rise brings within limits before, between and after the back-offs
     (its slowest rise 6 % over joint 2's envelope every time): the first back-off is joint
     2's envelope alone; then the slowest rise alone is run (no bisection: it fails, so no
-    rate would pass) and the last back-off tightens every joint's servo rows by 6 % from
-    their own back-offs (joint 2's envelope twice over); the result stays not within."""
+    rate would pass) and the last back-off tightens every joint's servo rows by 1.06^3
+    (WHOLE_GAIT_EXPONENT) from their own back-offs (joint 2's envelope on top of its
+    first); the result stays not within."""
     from gaitopt.optimize import driver
 
     problem = make_problem("max_speed.yaml", optimize={"verification": {
@@ -256,13 +257,14 @@ def test_the_last_start_backoff_scales_the_whole_gait(monkeypatch):
     assert [r["per_joint"] for r in records] == [True, False]
     b = 1 - 1 / 1.06
     assert records[0]["backoff"] == pytest.approx({"envelope_limit[2]": b}, rel=1e-12)
+    whole = 1 - 1 / 1.06 ** startup.WHOLE_GAIT_EXPONENT
     assert records[1]["backoff"] == pytest.approx({
-        "envelope_limit[2]": 1 - (1 - b) / 1.06, "envelope_limit": b, "tau_limit": b,
-        "dphi_limit": b}, rel=1e-12)
+        "envelope_limit[2]": 1 - (1 - b) * (1 - whole), "envelope_limit": whole,
+        "tau_limit": whole, "dphi_limit": whole}, rel=1e-12)
     assert sol.backoff == records[1]["backoff"]
     assert _rows(nlp, sol.w, "envelope_limit", 2) <= 1 - records[1]["backoff"][
         "envelope_limit[2]"] + 1e-6
-    assert driver.servo_use(nlp, sol.w) <= 1 - b + 1e-6
+    assert driver.servo_use(nlp, sol.w) <= 1 - whole + 1e-6
 
 
 @pytest.mark.parametrize("violation", [0.06, 0.002])

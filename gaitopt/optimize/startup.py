@@ -177,8 +177,18 @@ def start_backoff(nlp: GaitNLP, run: Settled, backoff: dict[str, float],
     for ratio, names in rows.values():
         if ratio > 1:
             for name in names:
-                out = backoffs.scaled(out, name, ratio, most)
+                out = backoffs.scaled(out, name, ratio ** WHOLE_GAIT_EXPONENT, most)
     return out
+
+
+# The whole gait's back-off tightens by rho^this, not rho: after back-offs joint by joint the
+# start's excess follows the limits weakly. Measured on the 16-link robot (one run, an
+# estimate): its start 0.90 % over, every servo row backed off by that 0.90 % left it 0.55 %
+# over, an elasticity ln(1.0090 / 1.0055) / ln(1.0090) = 0.39 of the start's peak to the
+# limits; rho^(1 / 0.39) = rho^2.6 would take it out, 3 leaves a margin. (From the first
+# optimum, where the start's 10.7 % excess is the partial-amplitude gait's, one back-off of
+# 10.7 % took it out with 0.34 % to spare: an elasticity near 1 there.)
+WHOLE_GAIT_EXPONENT = 3
 
 
 # a start's peak over a limit, per joint (per_joint_ratios) -> the NLP's rows of that limit
