@@ -138,8 +138,9 @@ def test_the_path_rows_joints_are_the_outputs_rows(nlp):
 
 def test_the_back_off_algebra():
     """A joint's key holds its rows' whole back-off: the refinement's increment adds to the
-    limit's key and to each joint's key of it (capped); a start's tightening starts from
-    the row's own back-off (the joint's key, else the limit's)."""
+    limit's key and to each joint's key of it (capped), and so does the whole gait's
+    scaling; a start's tightening starts from the row's own back-off (the joint's key,
+    else the limit's)."""
     b = backoffs.added({"tau_limit": 0.01, "tau_limit[3]": 0.2, "dphi_limit": 0.02},
                        "tau_limit", 0.005, 0.5)
     assert b == pytest.approx({"tau_limit": 0.015, "tau_limit[3]": 0.205,
@@ -151,6 +152,10 @@ def test_the_back_off_algebra():
     assert backoffs.of_row(t, "tau_limit", 4) == t["tau_limit[4]"]
     assert backoffs.of_row(t, "tau_limit", 3) == 0.01
     assert backoffs.of_row(t, "phi_limit", 3) == 0.0
+    s = backoffs.scaled({"tau_limit": 0.01, "tau_limit[3]": 0.2, "phi_limit": 0.1},
+                        "tau_limit", 1.1, 0.5)
+    assert s == pytest.approx({"tau_limit": 1 - 0.99 / 1.1, "tau_limit[3]": 1 - 0.8 / 1.1,
+                               "phi_limit": 0.1}, rel=1e-12)
     assert backoffs.parse("envelope_limit[12]") == ("envelope_limit", 12)
     with pytest.raises(ValueError):
         backoffs.parse("tau_limit[x]")
