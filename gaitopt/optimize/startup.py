@@ -159,8 +159,10 @@ def start_backoff(nlp: GaitNLP, run: Settled, backoff: dict[str, float],
     0.34 % inside) and less for one joint: backing off only joint 9's envelope (the only
     row its start exceeded) by its 10.7 % left 1.85 %, as the joint's start peak followed
     its limit by ~0.8 of the change and its neighbour 8 took some up; a second round left
-    0.90 %, a third 0.58 % (README "Gait optimisation": why the driver's last round is the
-    whole gait's)."""
+    0.90 %, a third 0.58 % (README "Performance"; why the driver's last round is the whole
+    gait's, by rho^WHOLE_GAIT_EXPONENT). Joint by joint first all the same: the 16-link
+    optimum verified at 1.169 m/s against 1.131 m/s when every joint's servo rows took the
+    whole excess."""
     ratios = per_joint_ratios(run.result, nlp.limits)
     out = dict(backoff)
     if per_joint:
