@@ -21,11 +21,13 @@ from ..shooting import orbit_guess, require_swimming
 from ..fromrest import Settled
 from ..simulate import (SimulationResult, initial_state, parameter_vector,
                         robot_mass, shared_simulator, simulate_parameters)
+from . import backoff as backoffs
+from .heading import forward_start, notice
 from .nlp import GaitNLP, Limits, Multipliers, NLPSolution
 from ..spec.optimize import SampledStarts
 from .transcription import model_parameters
-from .startup import (MAX_BACKOFF, START_BACKOFFS, Startup, slowest_start,
-                      start_backoff, start_within_limits)
+from .startup import (MAX_BACKOFF, SLOWEST, START_BACKOFFS, Startup, slowest_start,
+                      start_backoff, start_within_limits, with_rate)
 from .verify import Verification, verify
 from .warm_start import WarmStart, nlp_shape, read_warm_start, warm_guess
 
@@ -360,6 +362,12 @@ def run(problem: Problem, callback: Callable[[int, float, float], None] | None =
         say("solving" if len(starts) == 1 else
             f"solving from start {i + 1}/{len(starts)} ({_describe(override)})")
         w = w_first if i == 0 else initial_guess(nlp, x_rest, settle, p0)
+        tail = None
+        if i > 0 or warm is None:           # (a warm start is an earlier optimum's orbit)
+            w, tail = forward_start(nlp, w, p0,
+                                    lambda p: initial_guess(nlp, x_rest, settle, p))
+            if tail is not None:
+                say(notice(tail))
         attempts = solve_warm(nlp, w, duals if i == 0 else None, callback=callback,
                               normalise_at=w0)
         solutions.append(attempts[-1])
@@ -369,6 +377,7 @@ def run(problem: Problem, callback: Callable[[int, float, float], None] | None =
                         "iterations": sum(a.iterations for a in attempts),
                         "solve_time_s": sum(a.solve_time for a in attempts),
                         "objective": s.objective, "speed": s.metrics.get("speed"),
+                        **({"tail_first": tail} if tail is not None else {}),
                         **({"warm_start": note + (
                             "; from them IPOPT failed, solved again from the point alone"
                             if len(attempts) > 1 else "")} if i == 0 and note else {})})
@@ -485,17 +494,18 @@ def refine_limits(nlp: GaitNLP, sol: NLPSolution, x_rest: np.ndarray,
             for row in REFINED[key]:
                 if row != "envelope_limit" or nlp.limits.model == "envelope":
                     step[row] = max(step.get(row, 0.0), over)
-        for row, over in step.items():
-            backoff[row] = min(MAX_BACKOFF, backoff.get(row, 0.0) + over)
+        for row, over in step.items():       # every joint's rows (the peak is over all)
+            backoff = backoffs.added(backoff, row, over, MAX_BACKOFF)
         start = {}
         if start_check and not records:     # the first re-solve takes out the start's
             v, run = slowest_start(nlp, sol, x_rest)    # excess too, if no rise would
             wanted = (start_backoff(nlp, run, sol.backoff, MAX_BACKOFF)
                       if v > V.constraint else {})
-            if any(b > backoff.get(row, 0.0) for row, b in wanted.items()):
+            now = {k: effective(backoff, k) for k in wanted}
+            if any(b > now[k] for k, b in wanted.items()):
                 start = {"start_limit_violation_rel": v}      # (the start's excess holds
-                for row, b in wanted.items():                 # the nodes' one: max)
-                    backoff[row] = max(backoff.get(row, 0.0), b)
+                for k, b in wanted.items():                   # the nodes' one: max)
+                    backoff[k] = max(now[k], b)
         say(f"refining the limits between the nodes ({len(records) + 1}/"
             f"{V.max_refinements})")
         # a start's back-off (~9 % for the 16-link robot) from the point alone: the warm
@@ -506,6 +516,14 @@ def refine_limits(nlp: GaitNLP, sol: NLPSolution, x_rest: np.ndarray,
             break
         sol = new
     return sol, records
+
+
+def effective(backoff: dict[str, float], key: str) -> float:
+    """The back-off ``backoff`` gives the rows of ``key`` (a limit's, or one joint's of it:
+    gaitopt.optimize.backoff)."""
+    name, joint = backoffs.parse(key)
+    return (backoffs.of_row(backoff, name, joint) if joint is not None
+            else backoff.get(name, 0.0))
 
 
 def solve_warm(nlp: GaitNLP, w: np.ndarray, multipliers: Multipliers | None,
@@ -542,10 +560,16 @@ def start_within_limits_backed_off(nlp: GaitNLP, sol: NLPSolution, x_rest: np.nd
                                    names: tuple[str, ...], say: Callable[[str], None]
                                    ) -> tuple[NLPSolution, Startup, Settled, list[dict]]:
     """The start-up (:func:`gaitopt.optimize.startup.start_within_limits`), and when no rise
-    rate brings the start from rest within the limits, the optimum changed: its servo (or
-    joint-angle) limits backed off by the excess of the start at the slowest rise
-    (:func:`gaitopt.optimize.startup.start_backoff`), re-solved, refined between the nodes
-    and started again, at most :data:`~gaitopt.optimize.startup.START_BACKOFFS` times.
+    rate brings the start from rest within the limits, the optimum changed: the limits the
+    start at the slowest rise exceeds backed off by its excess, joint by joint and limit by
+    limit (:func:`gaitopt.optimize.startup.start_backoff`), re-solved, refined between the
+    nodes and started again, at most :data:`~gaitopt.optimize.startup.START_BACKOFFS` times,
+    the last time for every joint (the whole gait scaled back by the start's largest servo
+    use: a single joint's start peak follows its own limit only partly, so back-offs joint
+    by joint shrink the excess by about half a round, measured on the 16-link robot, where
+    the whole gait's took it out at once). Between two back-offs the start at the slowest
+    rise is run first (one run): if it still fails, no rate would pass, and the next
+    back-off follows without the bisection.
 
     Why a back-off and not a slower rise: the CPG's rise from rest passes through the gait
     with every amplitude scaled by r / R < 1, and such a gait's *steady* cycle can use more
@@ -557,21 +581,31 @@ def start_within_limits_backed_off(nlp: GaitNLP, sol: NLPSolution, x_rest: np.nd
     each back-off's re-solves (``reason``: ``start from rest``)."""
     sol, chosen, run = start_within_limits(nlp, sol, x_rest)
     records: list[dict] = []
+    tol = nlp.spec.verification.constraint
     for i in range(START_BACKOFFS):
         if chosen.within or not sol.success:
             break
-        backoff = start_backoff(nlp, run, sol.backoff, MAX_BACKOFF)
-        say(f"backing the limits off by the start's excess ({i + 1}/{START_BACKOFFS})")
+        last = i == START_BACKOFFS - 1     # the whole gait's back-off (start_backoff)
+        backoff = start_backoff(nlp, run, sol.backoff, MAX_BACKOFF, per_joint=not last)
+        say(f"backing the limits off by the start's excess ({i + 1}/{START_BACKOFFS}"
+            + (", every joint" if last else ", the joints it exceeds") + ")")
         # from the point alone: a warm start (barrier 1e-6) suits the refinement's small
         # back-offs, not this one's (the 16-link optimum's 9.2 %: the warm start gave up
         # after its 100 iterations, and 121 from the point followed)
         new, record = resolve_backed_off(nlp, sol, backoff, warm=False)
-        records.append({"reason": "start from rest",
+        records.append({"reason": "start from rest", "per_joint": not last,
                         "start_limit_violation_rel": chosen.start_violation_rel, **record})
         if not new.success:
             break
         new, more = refine_limits(nlp, new, x_rest, names, say)
         records += more
+        if not last:                  # another back-off may follow: its slowest rise first
+            v, slow = slowest_start(nlp, new, x_rest)     # (one run; the bisection only
+            if v > tol:                                   # if that passes)
+                a0 = float(nlp.model.layout.unpack(new.p)["convergence_rate"][0])
+                sol = replace(new, p=with_rate(nlp, new.p, a0 * SLOWEST))
+                chosen, run = Startup(a0 * SLOWEST, a0, v, False, 1), slow
+                continue
         say("slowing the CPG's rise until its start from rest is within limits")
         sol, chosen, run = start_within_limits(nlp, new, x_rest)
     return sol, chosen, run, records

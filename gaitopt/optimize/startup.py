@@ -17,6 +17,7 @@ than the optimum's (measured on the 16-link max-speed optimum of bench_coldstart
 amplitudes, 0.993 at full amplitude; its start 2.09 at the robot's a, 1.49 at a/8, 1.092 at
 a/64, peaking mid-rise, 36 cycles in). Then the optimum must change:
 :func:`start_backoff` tightens the NLP's limits by the start's excess at the slowest rise,
+joint by joint and limit by limit (only the rows the start exceeds, each by its own excess),
 for a re-solve (gaitopt.optimize.driver.start_within_limits_backed_off).
 
 The mechanism: the largest a <= the robot's whose start from rest (the verification's run,
@@ -35,8 +36,10 @@ import numpy as np
 
 from ..fromrest import Settled, perturbed_start, settle
 from ..metrics import Run, Samples, evaluate, peak_servo_usage
+from ..simulate import SimulationResult
+from . import backoff as backoffs
 from .nlp import GaitNLP, Limits, NLPSolution
-from .verify import from_rest_samples, limit_ratios, settle_rule
+from .verify import from_rest_samples, settle_rule
 
 BISECTIONS = 6           # a within a factor 64^(1/64) ~ 1.07 of the largest that passes
 SLOWEST = 1 / 64         # the slowest rise tried, relative to the robot's rate
@@ -166,20 +169,75 @@ def start_within_limits(nlp: GaitNLP, sol: NLPSolution,
 
 
 def start_backoff(nlp: GaitNLP, run: Settled, backoff: dict[str, float],
-                  most: float = MAX_BACKOFF) -> dict[str, float]:
+                  most: float = MAX_BACKOFF, per_joint: bool = True) -> dict[str, float]:
     """The path-limit back-off that takes a start's excess out: ``backoff`` (the one the
-    solution was solved with) with each limit the start ``run`` exceeds tightened by the
-    start's peak ratio rho > 1 to it, 1 - b' = (1 - b) / rho (at most ``most``): the servo
-    rows (torque, joint speed and, under the envelope model, the envelope) by the servo use,
-    the joint-angle rows by the joint angle. Assumes, as a first step, that the start's peak
-    scales with the limits the orbit is held to; the caller checks the re-solved start."""
-    ratios = limit_ratios(run.result, nlp.limits)
-    rows = {"servo": ("tau_limit", "dphi_limit")
-            + (("envelope_limit",) if nlp.limits.model == "envelope" else ()),
-            "phi": ("phi_limit",)}
+    solution was solved with) with the rows the start ``run`` exceeds tightened by the
+    start's peak ratio rho > 1 to them, 1 - b' = (1 - b) / rho from each row's own back-off
+    (at most ``most``; gaitopt.optimize.backoff):
+
+    - ``per_joint``: joint by joint and limit by limit: each joint's rows of each limit the
+      start exceeds at that joint (:data:`START_LIMITS`: torque, joint speed, joint angle
+      and, under the envelope model, the envelope), by its own ratio; every other row keeps
+      its back-off;
+    - else every joint's servo rows (torque, joint speed, the envelope under the envelope
+      model) by the start's largest servo use, and every joint's joint-angle rows by its
+      largest joint angle ratio: the whole gait scaled back.
+
+    Assumes that the start's peak scales with the limit its orbit is held to; the caller
+    checks the re-solved start. It does so for the whole gait (the 16-link robot's start
+    10.7 % over its envelope; all servo rows backed off by that, its re-solved start
+    0.34 % inside) and less for one joint: backing off only joint 9's envelope (the only
+    row its start exceeded) by its 10.7 % left 1.85 %, as the joint's start peak followed
+    its limit by ~0.8 of the change and its neighbour 8 took some up; a second round left
+    0.90 %, a third 0.58 % (README "Performance"; why the driver's last round is the whole
+    gait's, by rho^WHOLE_GAIT_EXPONENT). Joint by joint first all the same: the 16-link
+    optimum verified at 1.169 m/s against 1.131 m/s when every joint's servo rows took the
+    whole excess."""
+    ratios = per_joint_ratios(run.result, nlp.limits)
     out = dict(backoff)
-    for key, names in rows.items():
-        if ratios[key] > 1:
-            for row in names:
-                out[row] = min(most, 1 - (1 - out.get(row, 0.0)) / ratios[key])
+    if per_joint:
+        for quantity, values in ratios.items():
+            for joint, ratio in enumerate(values):
+                if ratio > 1:
+                    out = backoffs.tightened(out, START_LIMITS[quantity], joint,
+                                             float(ratio), most)
+        return out
+    servo = max(float(np.max(ratios[q])) for q in ratios if q != "phi")
+    rows = {"servo": (servo, ("tau_limit", "dphi_limit")
+                      + (("envelope_limit",) if nlp.limits.model == "envelope" else ())),
+            "phi": (float(np.max(ratios["phi"])), ("phi_limit",))}
+    for ratio, names in rows.values():
+        if ratio > 1:
+            for name in names:
+                out = backoffs.scaled(out, name, ratio ** WHOLE_GAIT_EXPONENT, most)
+    return out
+
+
+# The whole gait's back-off tightens by rho^this, not rho: after back-offs joint by joint the
+# start's excess follows the limits weakly. Measured on the 16-link robot (one run, an
+# estimate): its start 0.90 % over, every servo row backed off by that 0.90 % left it 0.55 %
+# over, an elasticity ln(1.0090 / 1.0055) / ln(1.0090) = 0.39 of the start's peak to the
+# limits; rho^(1 / 0.39) = rho^2.6 would take it out, 3 leaves a margin. (From the first
+# optimum, where the start's 10.7 % excess is the partial-amplitude gait's, one back-off of
+# 10.7 % took it out with 0.34 % to spare: an elasticity near 1 there.)
+WHOLE_GAIT_EXPONENT = 3
+
+
+# a start's peak over a limit, per joint (per_joint_ratios) -> the NLP's rows of that limit
+START_LIMITS = {"tau": "tau_limit", "dphi": "dphi_limit", "phi": "phi_limit",
+                "envelope": "envelope_limit"}
+
+
+def per_joint_ratios(run: SimulationResult, limits: Limits) -> dict[str, np.ndarray]:
+    """A run's peak over each limit, per joint (each shape (n_joints,); 1 is on the limit):
+    ``tau`` max |tau_j| / tau_s, ``dphi`` max |dphi_j| / omega_0, ``phi`` max |phi_j| /
+    phi_max and, under the envelope model, ``envelope`` max |tau_j / tau_s + dphi_j /
+    omega_0| (the rows of gaitopt.metrics.servo_usage, joint by joint). Row j is joint j of
+    the model's outputs, the joint of the NLP's path rows j (GaitNLP.g_joints)."""
+    s = Samples.of(run)
+    u, v = s.outputs["tau"] / limits.torque, s.outputs["dphi"] / limits.joint_speed
+    out = {"tau": np.max(np.abs(u), axis=1), "dphi": np.max(np.abs(v), axis=1),
+           "phi": np.max(np.abs(s.outputs["phi"]), axis=1) / limits.joint_angle}
+    if limits.model == "envelope":
+        out["envelope"] = np.max(np.abs(u + v), axis=1)
     return out
