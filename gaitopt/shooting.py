@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import copy
 import math
+from collections import OrderedDict
 from dataclasses import dataclass
 from typing import Callable
 
@@ -420,6 +421,11 @@ def orbit_guess(model: SwimmerModel, p: np.ndarray, x0: np.ndarray, K: int, cycl
     -------
     ndarray, shape (n_states, K + 1)
     """
+    key = (model.topology, np.asarray(p, float).tobytes(), np.asarray(x0, float).tobytes(),
+           K, float(cycles), pitch)
+    if key in _ORBITS:
+        _ORBITS.move_to_end(key)
+        return _ORBITS[key].copy()
     nu = frequency(model, p)
     dt, n = sample_grid(nu, cycles / nu, K)
     # the states only (simulate_parameters would evaluate the outputs at every sample)
@@ -435,4 +441,14 @@ def orbit_guess(model: SwimmerModel, p: np.ndarray, x0: np.ndarray, K: int, cycl
     phases, _, _ = cpg_mod.state_slices(model.topology.n_joints, offset=N_BODY_STATES)
     m = np.round((X[phases, :1] - x0[phases, None]) / (2 * math.pi))
     X[phases] -= 2 * math.pi * m
+    _ORBITS[key] = X.copy()
+    while len(_ORBITS) > SHARED_ORBITS:
+        _ORBITS.popitem(last=False)
     return X
+
+
+# orbit_guess's answers, the newest few per process: a sweep's or a study's optimisations in
+# one worker usually start from the same gait, whose guess took a simulation of 30 cycles
+# each (CVODES, deterministic: the same inputs give the same states to the last bit)
+SHARED_ORBITS = 16
+_ORBITS: OrderedDict[tuple, np.ndarray] = OrderedDict()

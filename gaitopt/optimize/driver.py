@@ -6,6 +6,7 @@ import contextlib
 import copy
 import math
 import time
+from collections import OrderedDict
 from dataclasses import dataclass, field, replace
 from typing import Any, Callable
 
@@ -267,6 +268,28 @@ def feasible_frequency(nlp: GaitNLP, w: np.ndarray, guess: Callable[[np.ndarray]
     return w
 
 
+# The reference gait's run (the comparison's baseline, 30 cycles from rest), the newest few
+# per process: a sweep's or a study's cases in one worker usually share the gait and differ in
+# the optimisation's bounds or limits only (a copy each: the result's arrays are its own)
+SHARED_BASELINES = 4
+_BASELINES: OrderedDict[tuple, SimulationResult] = OrderedDict()
+
+
+def reference_run(model: SwimmerModel, p_ref: np.ndarray, x_rest: np.ndarray,
+                  duration: float, names: tuple[str, ...]) -> SimulationResult:
+    """The reference gait simulated for ``duration`` from ``x_rest`` (64 samples a cycle),
+    computed once per process for the same robot, gait, start and duration."""
+    key = (model.topology, np.asarray(p_ref, float).tobytes(),
+           np.asarray(x_rest, float).tobytes(), float(duration), tuple(names))
+    if key not in _BASELINES:
+        _BASELINES[key] = simulate_parameters(model, p_ref, x_rest, duration,
+                                              samples_per_cycle=64, joint_names=names)
+        while len(_BASELINES) > SHARED_BASELINES:
+            _BASELINES.popitem(last=False)
+    _BASELINES.move_to_end(key)
+    return copy.deepcopy(_BASELINES[key])
+
+
 def start_parameters(problem: Problem, model: SwimmerModel) -> list[tuple[dict, np.ndarray]]:
     """The model parameters of every start: the problem's gait, then each of
     ``optimize.starts`` merged into it, validated as a problem (ProblemError naming the start
@@ -342,8 +365,7 @@ def run(problem: Problem, callback: Callable[[int, float, float], None] | None =
         say("simulating the reference gait" + (f" ({new_shape} meanwhile)" if compiling
                                                 else ""))
         settle = GUESS_CYCLES
-        baseline = simulate_parameters(model, p_ref, x_rest, settle / nu_ref,
-                                       samples_per_cycle=64, joint_names=names)
+        baseline = reference_run(model, p_ref, x_rest, settle / nu_ref, names)
         w0 = initial_guess(nlp, x_rest, settle)    # (a weighted objective's scale: kept)
         w_first, duals, note = w0, None, None
         if warm is not None:

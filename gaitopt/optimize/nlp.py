@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import math
 import time
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Callable, Iterator
 
@@ -12,7 +13,7 @@ import casadi as ca
 import numpy as np
 
 from .. import interrupt
-from ..codegen import Batch, available
+from ..codegen import Batch, available, cache_dir
 from ..metrics import METRICS, OBJECTIVES, NLPWindow
 from ..model import cpg as cpg_mod
 from ..model.dynamics import SwimmerModel
@@ -120,6 +121,48 @@ class Multipliers:
     lam_x: np.ndarray
 
 
+# The pieces of a GaitNLP that depend only on the robot (its topology and the reference
+# parameters folded in), the CPG transcription and one interval's integration (substeps, power
+# smoothing), not on K, the bounds, the limits or the objective: the joint motion, the
+# interval's functions and its derivatives assembled from the compiled stage. A sweep's or a
+# study's cases in one worker process usually differ in those values only, and rebuilt the
+# same pieces each time (on the 200-case test sweep, K = 10 x 2 substeps: about 45 % of a
+# case's CPU time, with the reference simulation). Kept per process, the newest few: each
+# holds CasADi functions of some MB at most (the oldest is dropped).
+SHARED_PIECES = 4
+_PIECES: OrderedDict[tuple, tuple] = OrderedDict()
+_DERIVATIVES: OrderedDict[tuple, tuple[ca.Function, ca.Function]] = OrderedDict()
+
+
+def pieces_key(model: SwimmerModel, p_ref: np.ndarray, cpg: str, periodic: bool,
+               substeps: int, power_smoothing: float | None) -> tuple:
+    """What the shared pieces of a GaitNLP are built from. Values included: p_ref's entries
+    other than the decision parameters are folded into the interval's functions as numbers,
+    so equal keys mean identical functions; the entries theta replaces
+    (:func:`~gaitopt.optimize.transcription.model_parameters`: the gait a warm-started case
+    takes from its predecessor's optimum) are left out, as the functions never read them."""
+    fixed = np.array(p_ref, dtype=float)
+    gait = model_parameters(model, np.full(theta_layout(model).size, np.nan),
+                            np.zeros_like(fixed))
+    fixed[np.isnan(np.asarray(gait, dtype=float).ravel())] = 0.0
+    return (model.topology, fixed.shape, fixed.tobytes(), cpg, periodic, substeps,
+            None if power_smoothing is None else float(power_smoothing))
+
+
+def _remember(store: OrderedDict, key: tuple, value):
+    store[key] = value
+    store.move_to_end(key)
+    while len(store) > SHARED_PIECES:
+        store.popitem(last=False)
+    return value
+
+
+def clear_shared_pieces() -> None:
+    """Forget the per-process shared pieces (the next GaitNLP builds its own)."""
+    _PIECES.clear()
+    _DERIVATIVES.clear()
+
+
 class GaitNLP:
     """Multiple-shooting NLP of a periodic or transient gait problem.
 
@@ -152,12 +195,19 @@ class GaitNLP:
         self.K = K = spec.transcription.intervals
         self.periodic = spec.kind == "periodic"
         cpg = cpg or spec.transcription.cpg or "closed_form"
-        self.motion = joint_motion(model, p_ref, cpg, self.periodic)
+        self.pieces_key = key = pieces_key(model, p_ref, cpg, self.periodic,
+                                           spec.transcription.substeps, spec.power_smoothing)
+        if key in _PIECES:
+            _PIECES.move_to_end(key)
+            self.motion, shooting = _PIECES[key]
+        else:
+            self.motion = joint_motion(model, p_ref, cpg, self.periodic)
+            shooting = build_interval(self.motion, spec.transcription.substeps,
+                                      self.periodic, power_smoothing=spec.power_smoothing)
+            _remember(_PIECES, key, (self.motion, shooting))
         self.tl: Layout = theta_layout(model)
         nx, nth = self.motion.n_x, self.tl.size
         self.n_x = nx
-        shooting = build_interval(self.motion, spec.transcription.substeps, self.periodic,
-                                  power_smoothing=spec.power_smoothing)
         self.shooting = shooting
         self.interval, self.node = shooting.function, shooting.node
         self.has_peak = any(METRICS[OBJECTIVES[name].metric].needs_peak
@@ -254,7 +304,9 @@ class GaitNLP:
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
         self.g_names = names
         self._solvers: dict[tuple, tuple[ca.Function, SolverMonitor]] = {}
-        self._interval_derivatives: tuple[ca.Function, ca.Function] | None = None
+        # built for an earlier NLP of the same pieces in this process, or on the first solve
+        self._interval_derivatives: tuple[ca.Function, ca.Function] | None = (
+            _DERIVATIVES.get(self._derivatives_key()))
         self.build_time = time.perf_counter() - t0
         self.compile_time = 0.0
 
@@ -280,8 +332,14 @@ class GaitNLP:
         with Batch(stage_requests(self)) as batch:
             yield
             jac_F, hess_F = batch.result()
-        self._interval_derivatives = interval_derivatives(self, jac_F, hess_F)
+        self._interval_derivatives = _remember(_DERIVATIVES, self._derivatives_key(),
+                                               interval_derivatives(self, jac_F, hess_F))
         self.compile_time = time.perf_counter() - t0
+
+    def _derivatives_key(self) -> tuple:
+        """The shared pieces' key and the compile cache the stage derivatives come from (a
+        process that changes GAITOPT_CACHE loads or compiles them from the new one)."""
+        return (*self.pieces_key, str(cache_dir()))
 
     def needs_compiling(self) -> bool:
         """Whether the first solve will compile this robot shape's derivatives."""
