@@ -19,7 +19,8 @@ import yaml
 from gaitopt import codegen
 from gaitopt.codegen import build, cache
 from gaitopt.optimize.derivatives import stage_requests
-from gaitopt.optimize.driver import build_nlp
+from gaitopt.optimize.driver import build_nlp, initial_guess
+from gaitopt.optimize.nlp import clear_shared_pieces
 
 from .conftest import PROBLEMS, make_problem
 
@@ -139,3 +140,42 @@ def test_a_compiled_functions_key_is_its_structure():
     assert codegen.request_for(build(ca.sin)).key_text == key
     assert codegen.request_for(build(ca.cos)).key_text != key
     assert codegen.request_for(build(ca.sin, 4)).key_text != key
+
+
+def test_nlps_of_one_robot_and_interval_share_their_pieces_and_solve_the_same():
+    """A sweep's cases in one process (issue 11, 12: reuse across cases) build their NLPs on
+    the same interval functions and assembled stage derivatives when only values the pieces
+    do not hold differ (the limits, a bound, K, the gait a warm start sets), and on their
+    own when the robot's values or the interval differ. A solve on shared pieces and one on
+    pieces built afresh are the same computation: equal to the last bit."""
+    small = {"transcription": {"intervals": 10, "substeps": 2},
+             "verification": {"settle_cycles": 0, "grid_per_interval": 5}}
+    base, _ = build_nlp(make_problem("max_speed.yaml", optimize=small))
+    same = [build_nlp(make_problem("max_speed.yaml", optimize={**small, **change},
+                                   **other))[0]
+            for change, other in (({"limits": {"torque": 0.1}}, {}),
+                                  ({"variables": {"frequency": {"max": 0.9}}}, {}),
+                                  ({"transcription": {"intervals": 12, "substeps": 2}}, {}),
+                                  ({}, {"gait": {"frequency": 0.8, "fin_phase": 0.3}}))]
+    base_derivatives = base.interval_derivatives()
+    for nlp in same:
+        assert nlp.shooting is base.shooting
+        assert nlp.interval_derivatives() is base_derivatives
+    others = [build_nlp(make_problem("max_speed.yaml", optimize={**small, **change},
+                                     **other))[0]
+              for change, other in (({"transcription": {"intervals": 10, "substeps": 1}}, {}),
+                                    ({}, {"robot_overrides": {"head": {"mass": {"value": 3.1}}}}))]
+    assert all(nlp.shooting is not base.shooting for nlp in others)
+
+    def solved(shared: bool):
+        if not shared:
+            clear_shared_pieces()
+        nlp, x_rest = build_nlp(make_problem("max_speed.yaml",
+                                             optimize={**small, "limits": {"torque": 0.1}}))
+        assert (nlp.shooting is base.shooting) == shared
+        return nlp.solve(initial_guess(nlp, x_rest, 5))
+
+    first = solved(shared=True)
+    again = solved(shared=False)
+    assert first.status == again.status
+    assert np.array_equal(first.w, again.w) and first.objective == again.objective

@@ -304,9 +304,8 @@ class GaitNLP:
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
         self.g_names = names
         self._solvers: dict[tuple, tuple[ca.Function, SolverMonitor]] = {}
-        # built for an earlier NLP of the same pieces in this process, or on the first solve
-        self._interval_derivatives: tuple[ca.Function, ca.Function] | None = (
-            _DERIVATIVES.get(self._derivatives_key()))
+        # on the first need, or those of another NLP of the same pieces in this process
+        self._interval_derivatives: tuple[ca.Function, ca.Function] | None = None
         self.build_time = time.perf_counter() - t0
         self.compile_time = 0.0
 
@@ -325,6 +324,9 @@ class GaitNLP:
         """Load or compile the stage derivatives while the block runs (gcc in other
         processes); they are ready when it ends. An exception in the block stops the
         compilers (see :class:`~gaitopt.codegen.Batch`)."""
+        if self._interval_derivatives is None and self._derivatives_key() in _DERIVATIVES:
+            _DERIVATIVES.move_to_end(self._derivatives_key())
+            self._interval_derivatives = _DERIVATIVES[self._derivatives_key()]
         if self._interval_derivatives is not None:
             yield
             return
@@ -344,7 +346,7 @@ class GaitNLP:
     def needs_compiling(self) -> bool:
         """Whether the first solve will compile this robot shape's derivatives."""
         return (self.derivatives_mode() == "compiled" and self._interval_derivatives is None
-                and needs_compiling(self))
+                and self._derivatives_key() not in _DERIVATIVES and needs_compiling(self))
 
     def _objective_names(self) -> list[str]:
         obj = self.spec.objective
