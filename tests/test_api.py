@@ -326,6 +326,59 @@ def test_a_saved_optimum_keeps_its_multipliers_for_a_warm_start(tmp_path):
     assert warm.solution is None and "unreadable" in warm.missing
 
 
+def test_a_warm_start_that_fails_from_its_multipliers_is_solved_from_its_point(tmp_path):
+    """When IPOPT fails from the multipliers of ``solution.npz`` the first start is solved
+    again from the saved point alone, the summary says so (with IPOPT's status), both
+    attempts' iterations are counted, and the answer is the cold solve's from that point.
+
+    The failing case: the committed optimum's solution.npz with lam_g replaced by NaN, the
+    right shape (so the multipliers are used) and a file a torn or buggy writer could leave.
+    The Hessian of the Lagrangian is then NaN at the first iterate and IPOPT stops at once
+    (Invalid_Number_Detected, 0 iterations; measured here). Scaled (1e6, 1e12, 1e20),
+    negated and random multipliers of that shape did not make it fail: it recovered in
+    11-35 iterations.
+
+    The retry is ``nlp.solve(w)`` from the same clipped point in the same process, so the
+    first start's objective equals the cold solve's to round-off (IPOPT is deterministic:
+    1e-12 relative allows for nothing but the last bits). The run then goes on as any
+    (refinement, start-up, verification) and ends verified at the committed optimum
+    (results/max_speed, solved cold from the problem's own gait): both are solves of one NLP
+    to IPOPT's tol of 1e-8 (scaled), measured 3.2e-12 apart; 1e-6 relative, as in the test
+    above, bounds what that tol allows."""
+    from gaitopt.optimize.driver import build_nlp
+    from gaitopt.optimize.warm_start import SOLUTION_FILE, read_warm_start, warm_guess
+
+    earlier = tmp_path / "max_speed"
+    shutil.copytree(ROOT / "results" / "max_speed", earlier)
+    with np.load(earlier / SOLUTION_FILE, allow_pickle=False) as data:
+        arrays = {k: data[k] for k in data.files}
+    arrays["lam_g"] = np.full_like(arrays["lam_g"], np.nan)
+    with (earlier / SOLUTION_FILE).open("wb") as fh:
+        np.savez(fh, **arrays)
+    problem = gaitopt.load(warm_problem(tmp_path / "w", os.path.relpath(earlier,
+                                                                         tmp_path / "w")))
+    warm = read_warm_start(problem)
+    nlp, _ = build_nlp(problem)
+    guess = warm_guess(nlp, warm, problem.path, states_of=lambda p: pytest.fail("closed form"))
+    assert guess.multipliers is not None             # the shape fits: they are used
+    failed = nlp.solve(guess.w, multipliers=guess.multipliers)
+    cold = nlp.solve(guess.w)
+    assert not failed.success and cold.success
+
+    run = gaitopt.optimize(problem)
+    run.save(tmp_path / "out")
+    first = json.loads((tmp_path / "out" / "summary.json").read_text())["starts"][0]
+    assert first["warm_start"].startswith("the earlier solution and its multipliers; ")
+    assert f"IPOPT failed ({failed.status}" in first["warm_start"]
+    assert "solved again from the point alone" in first["warm_start"]
+    assert first["iterations"] == failed.iterations + cold.iterations
+    assert first["objective"] == pytest.approx(cold.objective, rel=1e-12)
+    assert run.verified
+    intact = json.loads((ROOT / "results" / "max_speed" / "summary.json").read_text())
+    assert run.summary["objective"]["value"] == pytest.approx(intact["objective"]["value"],
+                                                              rel=1e-6)
+
+
 @pytest.mark.parametrize("case", ["missing", "simulate result", "other intervals",
                                   "other kind", "other robot", "not a result"])
 def test_warm_start_refuses_a_folder_that_does_not_fit(case, tmp_path, capsys):

@@ -370,8 +370,10 @@ def run(problem: Problem, callback: Callable[[int, float, float], None] | None =
                         "solve_time_s": sum(a.solve_time for a in attempts),
                         "objective": s.objective, "speed": s.metrics.get("speed"),
                         **({"warm_start": note + (
-                            "; from them IPOPT failed, solved again from the point alone"
-                            if len(attempts) > 1 else "")} if i == 0 and note else {})})
+                            f"; from them IPOPT failed ({attempts[0].status} after "
+                            f"{attempts[0].iterations} iterations), solved again from the "
+                            "point alone" if len(attempts) > 1 else "")}
+                           if i == 0 and note else {})})
     ok = [i for i, s in enumerate(solutions) if s.success] or list(range(len(solutions)))
     best = min(ok, key=lambda i: solutions[i].objective)
     records[best]["chosen"] = True
