@@ -44,6 +44,7 @@ import hashlib
 import json
 import logging
 import multiprocessing
+import multiprocessing.forkserver
 import os
 import shutil
 import socket
@@ -74,7 +75,22 @@ UNSET_IN_WORKERS = ("MALLOC_TRIM_THRESHOLD_",)
 # running task's stack every 10 ms (for the dashboard's profile page, which gaitopt's
 # LocalCluster does not serve: dashboard_address=None); off, it takes no CPU from the cases.
 # (A worker of an existing cluster, --scheduler, runs as its owner set it up.)
-LOCAL_CLUSTER_CONFIG = {"distributed.worker.profile.enabled": False}
+LOCAL_CLUSTER_CONFIG = {"distributed.worker.profile.enabled": False,
+                        "distributed.worker.multiprocessing-method": "forkserver"}
+# How the nannies start their worker processes: forked from one server process (the
+# standard library's forkserver) that imports FORKSERVER_PRELOAD once, not spawned (a fresh
+# interpreter per worker, each importing distributed and gaitopt.cases: ~1.5 s of CPU). The
+# server is itself a fresh interpreter, started by the first worker's start with Dask's
+# pre-spawn environment (OMP_NUM_THREADS, OPENBLAS_NUM_THREADS = 1): it holds one thread
+# when it forks (checked by tests/test_studies.py), so a worker inherits no lock held by
+# another thread, which forking this process (threads: the workers' start, Dask's event
+# loop, gcc's compile threads) could not promise ("fork"). A worker loads the compiled
+# functions from the disk cache itself, after the fork. gaitopt stops the server when it
+# closes the cluster (:func:`stop_forkserver`), so every LocalCluster pays its start and
+# none runs code older than the job's. (A worker the nanny starts again after a loss is
+# spawned: Dask reads the method as it starts each process, after the cluster's start has
+# left these settings; it preloads gaitopt.cases as Dask's preload.)
+FORKSERVER_PRELOAD = ("distributed", *WORKER_PRELOAD)
 # The nannies stay: a LocalCluster's nanny is an object in this process (not a process of
 # its own) that spawns its worker process and starts it again if it dies, so a lost worker's
 # cases go on two workers, not one; a worker started without one (Dask's SubprocessCluster)
@@ -400,6 +416,7 @@ class _Dask:
         # imports this module at start for its flags; only Dask runs pay for it)
         import dask
         from distributed import Client, LocalCluster
+        from distributed.utils import get_mp_context
 
         self.cluster = None
         if backend.scheduler is None:
@@ -407,6 +424,9 @@ class _Dask:
             # those they start again after a loss, run with these settings)
             with dask.config.set({**LOCAL_CLUSTER_CONFIG, SPAWN_ENVIRON: worker_environ(
                     dask.config.get(SPAWN_ENVIRON, {}))}):
+                # (Dask names the forkserver's preload on its first use of the context:
+                # numpy, pandas, lz4 and its own packages; gaitopt's replaces it)
+                get_mp_context().set_forkserver_preload(list(FORKSERVER_PRELOAD))
                 self.cluster = LocalCluster(n_workers=backend.jobs, threads_per_worker=1,
                                             processes=True, dashboard_address=None,
                                             silence_logs=logging.ERROR,
@@ -437,6 +457,21 @@ class _Dask:
         if self.cluster is not None:
             with contextlib.suppress(Exception):
                 self.cluster.close(timeout=5)
+            stop_forkserver()
+
+
+def stop_forkserver() -> None:
+    """End this process's forkserver (:data:`FORKSERVER_PRELOAD`), if one runs; the next
+    LocalCluster starts a new one.
+
+    The standard library has no public call for it: ``ForkServer._stop`` (Python 3.8-3.13;
+    where it is absent the server stays, idle, until this interpreter exits, which is how
+    Python leaves it)."""
+    server = getattr(multiprocessing.forkserver, "_forkserver", None)
+    stop = getattr(server, "_stop", None)
+    if stop is not None:
+        with contextlib.suppress(OSError):
+            stop()
 
 
 def worker_environ(environ: dict[str, Any]) -> dict[str, Any]:

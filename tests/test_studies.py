@@ -22,6 +22,7 @@ from types import SimpleNamespace
 import pytest
 import yaml
 
+from gaitopt import interrupt
 from gaitopt.cli import main
 from gaitopt.parallel import (WORKER_PRELOAD, Backend, CaseStore, PartialError, Task,
                               Workers, copy_cases, partial_folder, partial_path, run_tasks,
@@ -169,10 +170,14 @@ def _worker_state(argument: dict) -> dict:
 
     import dask
 
+    parent = Path(f"/proc/{os.getppid()}")
     return {"status": "ok", "trim": os.environ.get("MALLOC_TRIM_THRESHOLD_"),
             "preloaded": [p.name for p in get_worker().preloads],
             "omp": os.environ.get("OMP_NUM_THREADS"),
             "profiler": dask.config.get("distributed.worker.profile.enabled"),
+            "forked by": ("forkserver" if b"forkserver" in (parent / "cmdline").read_bytes()
+                          else "another process"),
+            "its threads": len(list((parent / "task").iterdir())),
             "worker": os.getpid()}
 
 
@@ -180,8 +185,10 @@ def test_local_cluster_workers_preload_and_keep_glibcs_malloc_defaults():
     """gaitopt's LocalCluster: workers start with gaitopt.cases imported, without Dask's
     MALLOC_TRIM_THRESHOLD_ (12 % more CPU per sweep case, gaitopt.parallel) and without the
     statistical profiler, the rest of Dask's worker environment kept (OMP_NUM_THREADS=1).
-    Workers started ahead serve two run_tasks calls (one worker process for both), and once
-    released take no more cases."""
+    They are forked by the standard library's forkserver, a process of one thread (no lock
+    of another thread inherited), which is stopped with the cluster. Workers started ahead
+    serve two run_tasks calls (one worker process for both), and once released take no more
+    cases."""
     assert worker_environ({"MALLOC_TRIM_THRESHOLD_": 65536, "OMP_NUM_THREADS": 1}) == {
         "OMP_NUM_THREADS": 1}
     backend = Backend("dask", 1)
@@ -195,8 +202,17 @@ def test_local_cluster_workers_preload_and_keep_glibcs_malloc_defaults():
             run_tasks([Task("other", _worker_state, {})], Backend("dask", 2), workers=workers)
     pid = first["env"].pop("worker")
     assert first["env"] == {"status": "ok", "trim": None, "preloaded": list(WORKER_PRELOAD),
-                            "omp": "1", "profiler": False}
+                            "omp": "1", "profiler": False, "forked by": "forkserver",
+                            "its threads": 1}
     assert again["again"]["worker"] == pid
+    assert not [p for p in interrupt.descendants(os.getpid()) if b"forkserver" in _cmdline(p)]
+
+
+def _cmdline(pid: int) -> bytes:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:                      # ended meanwhile
+        return b""
 
 
 def _short_sweep(tmp_path: Path, n: int) -> Path:
