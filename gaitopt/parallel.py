@@ -80,8 +80,9 @@ LOCAL_CLUSTER_CONFIG = {"distributed.worker.profile.enabled": False,
 # How the nannies start their worker processes: forked from one server process (the
 # standard library's forkserver) that imports FORKSERVER_PRELOAD once, not spawned (a fresh
 # interpreter per worker, each importing distributed and gaitopt.cases: ~1.5 s of CPU). The
-# server is itself a fresh interpreter, started by the first worker's start with Dask's
-# pre-spawn environment (OMP_NUM_THREADS, OPENBLAS_NUM_THREADS = 1): it holds one thread
+# server is itself a fresh interpreter, started first, before this process imports
+# distributed (:func:`start_forkserver`), with Dask's pre-spawn environment
+# (OMP_NUM_THREADS, OPENBLAS_NUM_THREADS = 1): it holds one thread
 # when it forks (checked by tests/test_studies.py), so a worker inherits no lock held by
 # another thread, which forking this process (threads: the workers' start, Dask's event
 # loop, gcc's compile threads) could not promise ("fork"). A worker loads the compiled
@@ -415,18 +416,18 @@ class _Dask:
         # (distributed is imported here, not with the module: it takes ~1 s, and the CLI
         # imports this module at start for its flags; only Dask runs pay for it)
         import dask
-        from distributed import Client, LocalCluster
-        from distributed.utils import get_mp_context
 
         self.cluster = None
         if backend.scheduler is None:
+            settings = {**LOCAL_CLUSTER_CONFIG, SPAWN_ENVIRON: worker_environ(
+                dask.config.get(SPAWN_ENVIRON, {}))}
+            # the server's imports run while this process imports distributed
+            start_forkserver(settings[SPAWN_ENVIRON])
+            from distributed import Client, LocalCluster
+
             # (the nannies copy dask's configuration as they are made: their workers, and
             # those they start again after a loss, run with these settings)
-            with dask.config.set({**LOCAL_CLUSTER_CONFIG, SPAWN_ENVIRON: worker_environ(
-                    dask.config.get(SPAWN_ENVIRON, {}))}):
-                # (Dask names the forkserver's preload on its first use of the context:
-                # numpy, pandas, lz4 and its own packages; gaitopt's replaces it)
-                get_mp_context().set_forkserver_preload(list(FORKSERVER_PRELOAD))
+            with dask.config.set(settings):
                 self.cluster = LocalCluster(n_workers=backend.jobs, threads_per_worker=1,
                                             processes=True, dashboard_address=None,
                                             silence_logs=logging.ERROR,
@@ -458,6 +459,23 @@ class _Dask:
             with contextlib.suppress(Exception):
                 self.cluster.close(timeout=5)
             stop_forkserver()
+
+
+def start_forkserver(environ: dict[str, Any]) -> None:
+    """Start this process's forkserver (:data:`FORKSERVER_PRELOAD`) with the environment
+    Dask's nannies give the processes they start.
+
+    Dask's nanny sets its pre-spawn environment (``environ``, with ``PYTHONHASHSEED`` 6640
+    unless it names a seed) in this process's ``os.environ`` before it starts each worker
+    process; the forkserver, whose environment its workers inherit, is started here the same
+    way, before the first nanny. (Dask's own forkserver preload, set as it first uses the
+    context, does not apply to a server already running.)"""
+    env = {k: str(v) for k, v in environ.items()}
+    if env.get("PYTHONHASHSEED") in (None, "0"):
+        env["PYTHONHASHSEED"] = "6640"
+    os.environ.update(env)
+    multiprocessing.get_context("forkserver").set_forkserver_preload(list(FORKSERVER_PRELOAD))
+    multiprocessing.forkserver.ensure_running()
 
 
 def stop_forkserver() -> None:
