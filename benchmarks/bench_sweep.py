@@ -37,6 +37,7 @@ from __future__ import annotations
 import argparse
 import csv
 import math
+import multiprocessing.forkserver
 import os
 import resource
 import subprocess
@@ -103,7 +104,16 @@ def timed_tasks(sweep, backend: Backend):
             simulator_for(case.problem)
         records = run_tasks(tasks, backend, workers=workers)
     wall = time.perf_counter() - t0
+    fresh_forkserver()         # (and its reaped workers' CPU time counted, with its own)
     return records, wall, (cpu_seconds() - cpu0) / wall
+
+
+def fresh_forkserver() -> None:
+    """End the forkserver that forked a LocalCluster's workers (it lives as long as this
+    interpreter: gaitopt.parallel), so that every Dask run timed here pays its start, as
+    every `gaitopt` process does. (``ForkServer._stop``: the standard library's, for its
+    own tests; the cluster's workers are closed by then, so the server exits at once.)"""
+    multiprocessing.forkserver._forkserver._stop()
 
 
 def cli_sweep(problem: str, flags: list[str], out: Path) -> tuple[float, list[list[str]]]:
@@ -217,13 +227,15 @@ def main() -> None:
         for n in (1, args.jobs):
             cpu0 = cpu_seconds()
             outcome = run_multistart(problem, Backend("dask", n))
+            fresh_forkserver()
+            busy = cpu_seconds() - cpu0
             runs[n].append(outcome)
             wall = outcome.wall_times
             print(f"  {args.starts} sampled starts and the problem's gait on {n} Dask worker"
                   f"{'s' if n > 1 else ''}: {wall['starts']:.2f} s (the LocalCluster's start "
                   f"included), then the final run in this process {wall['final']:.2f} s "
                   f"(the cluster closing meanwhile), {wall['total']:.2f} s in all; "
-                  f"{(cpu_seconds() - cpu0) / wall['total']:.2f} busy cores; others busy now "
+                  f"{busy / wall['total']:.2f} busy cores; others busy now "
                   f"{others_busy(0.5):.2f}")
     one, two = runs[1][0], runs[args.jobs][0]
     agree = all(math.isclose(a.records[k]["objective"], b.records[k]["objective"],

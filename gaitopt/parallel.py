@@ -41,6 +41,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import hashlib
+import importlib.util
 import json
 import logging
 import multiprocessing
@@ -48,6 +49,7 @@ import multiprocessing.forkserver
 import os
 import shutil
 import socket
+import sys
 import threading
 import time
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -86,11 +88,12 @@ LOCAL_CLUSTER_CONFIG = {"distributed.worker.profile.enabled": False,
 # when it forks (checked by tests/test_studies.py), so a worker inherits no lock held by
 # another thread, which forking this process (threads: the workers' start, Dask's event
 # loop, gcc's compile threads) could not promise ("fork"). A worker loads the compiled
-# functions from the disk cache itself, after the fork. gaitopt stops the server when it
-# closes the cluster (:func:`stop_forkserver`), so every LocalCluster pays its start and
-# none runs code older than the job's. (A worker the nanny starts again after a loss is
-# spawned: Dask reads the method as it starts each process, after the cluster's start has
-# left these settings; it preloads gaitopt.cases as Dask's preload.)
+# functions from the disk cache itself, after the fork. The server, idle once the cluster
+# is closed, ends with this interpreter (Python's own rule: it exits when its parent does,
+# killed or not); a later LocalCluster of the same interpreter forks from it again. (A
+# worker the nanny starts again after a loss is spawned: Dask reads the method as it starts
+# each process, after the cluster's start has left these settings; it preloads
+# gaitopt.cases as Dask's preload.)
 FORKSERVER_PRELOAD = ("distributed", *WORKER_PRELOAD)
 # The nannies stay: a LocalCluster's nanny is an object in this process (not a process of
 # its own) that spawns its worker process and starts it again if it dies, so a lost worker's
@@ -419,6 +422,7 @@ class _Dask:
 
         self.cluster = None
         if backend.scheduler is None:
+            dask_defaults()
             settings = {**LOCAL_CLUSTER_CONFIG, SPAWN_ENVIRON: worker_environ(
                 dask.config.get(SPAWN_ENVIRON, {}))}
             # the server's imports run while this process imports distributed
@@ -458,7 +462,23 @@ class _Dask:
         if self.cluster is not None:
             with contextlib.suppress(Exception):
                 self.cluster.close(timeout=5)
-            stop_forkserver()
+
+
+def dask_defaults() -> None:
+    """Dask's configuration with distributed's defaults (the nannies' pre-spawn environment
+    among them) before distributed is imported: read from its ``distributed.yaml`` as its
+    own ``distributed.config`` does on import (which imports all of distributed first)."""
+    import dask
+    import yaml
+
+    if "distributed" in sys.modules:
+        return
+    spec = importlib.util.find_spec("distributed")
+    if spec is None or spec.origin is None:
+        return                          # (then importing distributed fails, and says so)
+    path = Path(spec.origin).parent / "distributed.yaml"
+    with contextlib.suppress(OSError):
+        dask.config.update_defaults(yaml.safe_load(path.read_text()))
 
 
 def start_forkserver(environ: dict[str, Any]) -> None:
@@ -476,20 +496,6 @@ def start_forkserver(environ: dict[str, Any]) -> None:
     os.environ.update(env)
     multiprocessing.get_context("forkserver").set_forkserver_preload(list(FORKSERVER_PRELOAD))
     multiprocessing.forkserver.ensure_running()
-
-
-def stop_forkserver() -> None:
-    """End this process's forkserver (:data:`FORKSERVER_PRELOAD`), if one runs; the next
-    LocalCluster starts a new one.
-
-    The standard library has no public call for it: ``ForkServer._stop`` (Python 3.8-3.13;
-    where it is absent the server stays, idle, until this interpreter exits, which is how
-    Python leaves it)."""
-    server = getattr(multiprocessing.forkserver, "_forkserver", None)
-    stop = getattr(server, "_stop", None)
-    if stop is not None:
-        with contextlib.suppress(OSError):
-            stop()
 
 
 def worker_environ(environ: dict[str, Any]) -> dict[str, Any]:

@@ -22,7 +22,6 @@ from types import SimpleNamespace
 import pytest
 import yaml
 
-from gaitopt import interrupt
 from gaitopt.cli import main
 from gaitopt.parallel import (WORKER_PRELOAD, Backend, CaseStore, PartialError, Task,
                               Workers, copy_cases, partial_folder, partial_path, run_tasks,
@@ -186,7 +185,7 @@ def test_local_cluster_workers_preload_and_keep_glibcs_malloc_defaults():
     MALLOC_TRIM_THRESHOLD_ (12 % more CPU per sweep case, gaitopt.parallel) and without the
     statistical profiler, the rest of Dask's worker environment kept (OMP_NUM_THREADS=1).
     They are forked by the standard library's forkserver, a process of one thread (no lock
-    of another thread inherited), which is stopped with the cluster. Workers started ahead
+    of another thread inherited). Workers started ahead
     serve two run_tasks calls (one worker process for both), and once released take no more
     cases."""
     assert worker_environ({"MALLOC_TRIM_THRESHOLD_": 65536, "OMP_NUM_THREADS": 1}) == {
@@ -205,14 +204,6 @@ def test_local_cluster_workers_preload_and_keep_glibcs_malloc_defaults():
                             "omp": "1", "profiler": False, "forked by": "forkserver",
                             "its threads": 1}
     assert again["again"]["worker"] == pid
-    assert not [p for p in interrupt.descendants(os.getpid()) if b"forkserver" in _cmdline(p)]
-
-
-def _cmdline(pid: int) -> bytes:
-    try:
-        return Path(f"/proc/{pid}/cmdline").read_bytes()
-    except OSError:                      # ended meanwhile
-        return b""
 
 
 def _short_sweep(tmp_path: Path, n: int) -> Path:
