@@ -12,6 +12,12 @@ settings are run alternated, ``--repeat`` times each (the best shown: other proc
 shared machine only add time), and Dask's worker start method both ways: ``forkserver``
 (gaitopt's) and ``spawn`` (Dask's default). The importing of ``distributed`` is timed in a
 process of its own (a second import costs nothing).
+
+Then Dask's own CPU time while the workers run cases that sleep (20 cases of 1 s on the
+workers, so that whatever CPU is used is Dask's: the event loops' ticks, the monitors, the
+heartbeats, work stealing): this process's (scheduler, nannies, client) and the workers',
+in % of a core, with Dask's defaults for those chores and with gaitopt's
+(:data:`gaitopt.parallel.LOCAL_CLUSTER_CONFIG`).
 """
 
 from __future__ import annotations
@@ -33,11 +39,47 @@ from gaitopt.cases import per_distance
 import gaitopt.parallel as parallel
 from gaitopt.parallel import Backend, Task, Workers, run_tasks
 kind, method, jobs = sys.argv[1], sys.argv[2], int(sys.argv[3])
+CHORES = ("distributed.admin.tick.interval", "distributed.admin.system-monitor.interval",
+          "distributed.worker.memory.monitor-interval",
+          "distributed.scheduler.worker-saturation", "distributed.scheduler.work-stealing")
+
+def cpu():
+    import resource
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+def sleep_case(seconds):
+    import os
+    time.sleep(seconds)
+    return {"cpu": cpu(), "pid": os.getpid()}
+
+def chores(backend, cases=20):
+    with Workers(backend) as workers:
+        run_tasks([Task(f"w{i}", sleep_case, 0.0) for i in range(backend.jobs)], backend,
+                  workers=workers)
+        c0, t0 = cpu(), time.perf_counter()
+        records = run_tasks([Task(f"s{i}", sleep_case, 1.0) for i in range(cases)], backend,
+                            workers=workers)
+        c1, t1 = cpu(), time.perf_counter()
+    by_worker = {}
+    for r in records.values():
+        by_worker.setdefault(r["pid"], []).append(r["cpu"])
+    # (a worker's CPU between the ends of its first and its last sleep: its chores)
+    workers = sum(max(v) - min(v) for v in by_worker.values())
+    return {"this process [% of a core]": 100 * (c1 - c0) / (t1 - t0),
+            "workers [% of a core]": 100 * workers / (t1 - t0)}
+
 if __name__ == "__main__":
     if method == "import":
         t0 = time.perf_counter()
         import distributed
         print(json.dumps({"import distributed": time.perf_counter() - t0}))
+        sys.exit()
+    if method.startswith("chores"):
+        if method == "chores, Dask's defaults":
+            for key in CHORES:
+                parallel.LOCAL_CLUSTER_CONFIG.pop(key)
+        print(json.dumps(chores(Backend("dask", jobs))))
         sys.exit()
     if kind == "dask":
         parallel.LOCAL_CLUSTER_CONFIG["distributed.worker.multiprocessing-method"] = method
@@ -84,6 +126,15 @@ def main() -> None:
         name = "import distributed" if method == "import" else \
             ("process pool" if kind == "pool" else f"Dask, {method}")
         print(f"  {name:20s} " + "  ".join(f"{k} {v:.2f}" for k, v in best.items()))
+    print("Dask's chores while its workers sleep (20 cases of 1 s; best of "
+          f"{args.repeat}):")
+    chores = {m: [] for m in ("chores, Dask's defaults", "chores, gaitopt's")}
+    for _ in range(args.repeat):
+        for method in chores:
+            chores[method].append(run("dask", method, args.jobs))
+    for method, rs in chores.items():
+        best = {k: min(r[k] for r in rs) for k in rs[0]}
+        print(f"  {method:25s} " + "  ".join(f"{k} {v:.1f}" for k, v in best.items()))
 
 
 if __name__ == "__main__":

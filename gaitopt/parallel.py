@@ -76,9 +76,24 @@ UNSET_IN_WORKERS = ("MALLOC_TRIM_THRESHOLD_",)
 # Dask settings of gaitopt's LocalCluster. The workers' statistical profiler samples the
 # running task's stack every 10 ms (for the dashboard's profile page, which gaitopt's
 # LocalCluster does not serve: dashboard_address=None); off, it takes no CPU from the cases.
+# Dask's periodic chores, slowed: the event loops' health tick (every 20 ms in the scheduler,
+# each nanny, each worker and the client, for a warning after 3 s unresponsive: 1 s still
+# catches that), the system monitor (every 500 ms, for the dashboard: 5 s), the memory
+# monitor (every 100 ms, for a worker's pause and terminate thresholds: 1 s; a case holds a
+# few hundred MB). Measured with 2 workers running cases that sleep
+# (benchmarks/profile_dask_start.py): this process and the workers together used 10 % of a
+# core with Dask's defaults, 4 % with these.
+# One case at a time per worker, the next sent as it finishes (worker-saturation 1.0: the
+# pool's rule; Dask's default 1.1 gives a single-threaded worker a second case to hold,
+# which work stealing must then move to an idle worker, so stealing is off).
 # (A worker of an existing cluster, --scheduler, runs as its owner set it up.)
 LOCAL_CLUSTER_CONFIG = {"distributed.worker.profile.enabled": False,
-                        "distributed.worker.multiprocessing-method": "forkserver"}
+                        "distributed.worker.multiprocessing-method": "forkserver",
+                        "distributed.admin.tick.interval": "1s",
+                        "distributed.admin.system-monitor.interval": "5s",
+                        "distributed.worker.memory.monitor-interval": "1s",
+                        "distributed.scheduler.worker-saturation": 1.0,
+                        "distributed.scheduler.work-stealing": False}
 # How the nannies start their worker processes: forked from one server process (the
 # standard library's forkserver) that imports FORKSERVER_PRELOAD once, not spawned (a fresh
 # interpreter per worker, each importing distributed and gaitopt.cases: ~1.5 s of CPU). The
