@@ -15,7 +15,10 @@ cases, and that both runs give the same table. Target (issue 3): the Fig. 8 swee
 Issue 12: the same sweep through :func:`gaitopt.parallel.run_tasks` on a Dask LocalCluster
 of 2 workers (target: within 10 % of the pool's wall time), timed as the pool is: from
 starting the workers (:class:`gaitopt.parallel.Workers`, in a thread while the cases are
-listed) to their close, waited for. Then the sweep as a user runs it, ``gaitopt sweep`` in a
+listed) to their close, waited for. The LocalCluster's workers are forked by a forkserver
+that lives as long as this interpreter (gaitopt.parallel); it is ended after each Dask run
+here, so that every run pays for starting it, as every `gaitopt` process does. Then the
+sweep as a user runs it, ``gaitopt sweep`` in a
 fresh process, end to end (the interpreter's start, reading the problem, the workers, the
 cases, the table and figures written), on the pool (``--jobs 2``) and on Dask (``--executor
 dask --jobs 2``): there the LocalCluster starts while the job prepares and closes while it
