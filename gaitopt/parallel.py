@@ -72,6 +72,7 @@ WORKER_PRELOAD = ("gaitopt.cases",)
 # 12 % more CPU with it (1.55 against 1.38 s; system time 0.68 against 0.35 s), a cost the
 # process pool does not pay. The worker processes live for one run, so nothing is gained.
 SPAWN_ENVIRON = "distributed.nanny.pre-spawn-environ"
+START_METHOD = "distributed.worker.multiprocessing-method"
 UNSET_IN_WORKERS = ("MALLOC_TRIM_THRESHOLD_",)
 # Dask settings of gaitopt's LocalCluster. The workers' statistical profiler samples the
 # running task's stack every 10 ms (for the dashboard's profile page, which gaitopt's
@@ -88,7 +89,7 @@ UNSET_IN_WORKERS = ("MALLOC_TRIM_THRESHOLD_",)
 # which work stealing must then move to an idle worker, so stealing is off).
 # (A worker of an existing cluster, --scheduler, runs as its owner set it up.)
 LOCAL_CLUSTER_CONFIG = {"distributed.worker.profile.enabled": False,
-                        "distributed.worker.multiprocessing-method": "forkserver",
+                        START_METHOD: "forkserver",
                         "distributed.admin.tick.interval": "1s",
                         "distributed.admin.system-monitor.interval": "5s",
                         "distributed.worker.memory.monitor-interval": "1s",
@@ -440,8 +441,9 @@ class _Dask:
             dask_defaults()
             settings = {**LOCAL_CLUSTER_CONFIG, SPAWN_ENVIRON: worker_environ(
                 dask.config.get(SPAWN_ENVIRON, {}))}
-            # the server's imports run while this process imports distributed
-            start_forkserver(settings[SPAWN_ENVIRON])
+            if settings[START_METHOD] == "forkserver":
+                # the server's imports run while this process imports distributed
+                start_forkserver(settings[SPAWN_ENVIRON])
             from distributed import Client, LocalCluster
 
             # (the nannies copy dask's configuration as they are made: their workers, and
