@@ -182,9 +182,9 @@ def main() -> None:
     times: dict[str, list[float]] = {"pool": [], "Dask": [], "CLI pool": [], "CLI Dask": []}
     same = same_dask = same_cli = True
     print("(the pool's time: starting its spawned processes, the cases, ending the pool; "
-          "Dask's: importing distributed, starting the LocalCluster (scheduler, nannies, "
-          "worker processes preloading gaitopt.cases) while the cases are listed, the cases, "
-          "closing the cluster)")
+          "Dask's: importing distributed, starting the LocalCluster (the forkserver, the "
+          "scheduler, the nannies, worker processes forked with gaitopt.cases imported) while "
+          "the cases are listed, the cases, closing the cluster)")
     for _ in range(args.repeat):
         parallel, t2, busy2 = timed(sweep, args.jobs)
         records, t3, busy3 = timed_tasks(sweep, Backend("dask", args.jobs))
