@@ -15,7 +15,10 @@ cases, and that both runs give the same table. Target (issue 3): the Fig. 8 swee
 Issue 12: the same sweep through :func:`gaitopt.parallel.run_tasks` on a Dask LocalCluster
 of 2 workers (target: within 10 % of the pool's wall time), timed as the pool is: from
 starting the workers (:class:`gaitopt.parallel.Workers`, in a thread while the cases are
-listed) to their close, waited for. Then the sweep as a user runs it, ``gaitopt sweep`` in a
+listed) to their close, waited for. The LocalCluster's workers are forked by a forkserver
+that lives as long as this interpreter (gaitopt.parallel); it is ended after each Dask run
+here, so that every run pays for starting it, as every `gaitopt` process does. Then the
+sweep as a user runs it, ``gaitopt sweep`` in a
 fresh process, end to end (the interpreter's start, reading the problem, the workers, the
 cases, the table and figures written), on the pool (``--jobs 2``) and on Dask (``--executor
 dask --jobs 2``): there the LocalCluster starts while the job prepares and closes while it
@@ -37,6 +40,7 @@ from __future__ import annotations
 import argparse
 import csv
 import math
+import multiprocessing.forkserver
 import os
 import resource
 import subprocess
@@ -103,7 +107,16 @@ def timed_tasks(sweep, backend: Backend):
             simulator_for(case.problem)
         records = run_tasks(tasks, backend, workers=workers)
     wall = time.perf_counter() - t0
+    fresh_forkserver()         # (and its reaped workers' CPU time counted, with its own)
     return records, wall, (cpu_seconds() - cpu0) / wall
+
+
+def fresh_forkserver() -> None:
+    """End the forkserver that forked a LocalCluster's workers (it lives as long as this
+    interpreter: gaitopt.parallel), so that every Dask run timed here pays its start, as
+    every `gaitopt` process does. (``ForkServer._stop``: the standard library's, for its
+    own tests; the cluster's workers are closed by then, so the server exits at once.)"""
+    multiprocessing.forkserver._forkserver._stop()
 
 
 def cli_sweep(problem: str, flags: list[str], out: Path) -> tuple[float, list[list[str]]]:
@@ -169,9 +182,9 @@ def main() -> None:
     times: dict[str, list[float]] = {"pool": [], "Dask": [], "CLI pool": [], "CLI Dask": []}
     same = same_dask = same_cli = True
     print("(the pool's time: starting its spawned processes, the cases, ending the pool; "
-          "Dask's: importing distributed, starting the LocalCluster (scheduler, nannies, "
-          "worker processes preloading gaitopt.cases) while the cases are listed, the cases, "
-          "closing the cluster)")
+          "Dask's: importing distributed, starting the LocalCluster (the forkserver, the "
+          "scheduler, the nannies, worker processes forked with gaitopt.cases imported) while "
+          "the cases are listed, the cases, closing the cluster)")
     for _ in range(args.repeat):
         parallel, t2, busy2 = timed(sweep, args.jobs)
         records, t3, busy3 = timed_tasks(sweep, Backend("dask", args.jobs))
@@ -217,13 +230,15 @@ def main() -> None:
         for n in (1, args.jobs):
             cpu0 = cpu_seconds()
             outcome = run_multistart(problem, Backend("dask", n))
+            fresh_forkserver()
+            busy = cpu_seconds() - cpu0
             runs[n].append(outcome)
             wall = outcome.wall_times
             print(f"  {args.starts} sampled starts and the problem's gait on {n} Dask worker"
                   f"{'s' if n > 1 else ''}: {wall['starts']:.2f} s (the LocalCluster's start "
                   f"included), then the final run in this process {wall['final']:.2f} s "
                   f"(the cluster closing meanwhile), {wall['total']:.2f} s in all; "
-                  f"{(cpu_seconds() - cpu0) / wall['total']:.2f} busy cores; others busy now "
+                  f"{busy / wall['total']:.2f} busy cores; others busy now "
                   f"{others_busy(0.5):.2f}")
     one, two = runs[1][0], runs[args.jobs][0]
     agree = all(math.isclose(a.records[k]["objective"], b.records[k]["objective"],

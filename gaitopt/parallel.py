@@ -41,12 +41,15 @@ from __future__ import annotations
 import argparse
 import contextlib
 import hashlib
+import importlib.util
 import json
 import logging
 import multiprocessing
+import multiprocessing.forkserver
 import os
 import shutil
 import socket
+import sys
 import threading
 import time
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -69,12 +72,45 @@ WORKER_PRELOAD = ("gaitopt.cases",)
 # 12 % more CPU with it (1.55 against 1.38 s; system time 0.68 against 0.35 s), a cost the
 # process pool does not pay. The worker processes live for one run, so nothing is gained.
 SPAWN_ENVIRON = "distributed.nanny.pre-spawn-environ"
+START_METHOD = "distributed.worker.multiprocessing-method"
 UNSET_IN_WORKERS = ("MALLOC_TRIM_THRESHOLD_",)
 # Dask settings of gaitopt's LocalCluster. The workers' statistical profiler samples the
 # running task's stack every 10 ms (for the dashboard's profile page, which gaitopt's
 # LocalCluster does not serve: dashboard_address=None); off, it takes no CPU from the cases.
+# Dask's periodic chores, slowed: the event loops' health tick (every 20 ms in the scheduler,
+# each nanny, each worker and the client, for a warning after 3 s unresponsive: 1 s still
+# catches that), the system monitor (every 500 ms, for the dashboard: 5 s), the memory
+# monitor (every 100 ms, for a worker's pause and terminate thresholds: 1 s; a case holds a
+# few hundred MB). Measured with 2 workers running cases that sleep
+# (benchmarks/profile_dask_start.py): this process and the workers together used 10 % of a
+# core with Dask's defaults, 4 % with these.
+# One case at a time per worker, the next sent as it finishes (worker-saturation 1.0: the
+# pool's rule; Dask's default 1.1 gives a single-threaded worker a second case to hold,
+# which work stealing must then move to an idle worker, so stealing is off).
 # (A worker of an existing cluster, --scheduler, runs as its owner set it up.)
-LOCAL_CLUSTER_CONFIG = {"distributed.worker.profile.enabled": False}
+LOCAL_CLUSTER_CONFIG = {"distributed.worker.profile.enabled": False,
+                        START_METHOD: "forkserver",
+                        "distributed.admin.tick.interval": "1s",
+                        "distributed.admin.system-monitor.interval": "5s",
+                        "distributed.worker.memory.monitor-interval": "1s",
+                        "distributed.scheduler.worker-saturation": 1.0,
+                        "distributed.scheduler.work-stealing": False}
+# How the nannies start their worker processes: forked from one server process (the
+# standard library's forkserver) that imports FORKSERVER_PRELOAD once, not spawned (a fresh
+# interpreter per worker, each importing distributed and gaitopt.cases: ~1.5 s of CPU). The
+# server is itself a fresh interpreter, started first, before this process imports
+# distributed (:func:`start_forkserver`), with Dask's pre-spawn environment
+# (OMP_NUM_THREADS, OPENBLAS_NUM_THREADS = 1): it holds one thread
+# when it forks (checked by tests/test_studies.py), so a worker inherits no lock held by
+# another thread, which forking this process (threads: the workers' start, Dask's event
+# loop, gcc's compile threads) could not promise ("fork"). A worker loads the compiled
+# functions from the disk cache itself, after the fork. The server, idle once the cluster
+# is closed, ends with this interpreter (Python's own rule: it exits when its parent does,
+# killed or not); a later LocalCluster of the same interpreter forks from it again. (A
+# worker the nanny starts again after a loss is spawned: Dask reads the method as it starts
+# each process, after the cluster's start has left these settings; it preloads
+# gaitopt.cases as Dask's preload.)
+FORKSERVER_PRELOAD = ("distributed", *WORKER_PRELOAD)
 # The nannies stay: a LocalCluster's nanny is an object in this process (not a process of
 # its own) that spawns its worker process and starts it again if it dies, so a lost worker's
 # cases go on two workers, not one; a worker started without one (Dask's SubprocessCluster)
@@ -399,14 +435,20 @@ class _Dask:
         # (distributed is imported here, not with the module: it takes ~1 s, and the CLI
         # imports this module at start for its flags; only Dask runs pay for it)
         import dask
-        from distributed import Client, LocalCluster
 
         self.cluster = None
         if backend.scheduler is None:
+            dask_defaults()
+            settings = {**LOCAL_CLUSTER_CONFIG, SPAWN_ENVIRON: worker_environ(
+                dask.config.get(SPAWN_ENVIRON, {}))}
+            if settings[START_METHOD] == "forkserver":
+                # the server's imports run while this process imports distributed
+                start_forkserver(settings[SPAWN_ENVIRON])
+            from distributed import Client, LocalCluster
+
             # (the nannies copy dask's configuration as they are made: their workers, and
             # those they start again after a loss, run with these settings)
-            with dask.config.set({**LOCAL_CLUSTER_CONFIG, SPAWN_ENVIRON: worker_environ(
-                    dask.config.get(SPAWN_ENVIRON, {}))}):
+            with dask.config.set(settings):
                 self.cluster = LocalCluster(n_workers=backend.jobs, threads_per_worker=1,
                                             processes=True, dashboard_address=None,
                                             silence_logs=logging.ERROR,
@@ -437,6 +479,40 @@ class _Dask:
         if self.cluster is not None:
             with contextlib.suppress(Exception):
                 self.cluster.close(timeout=5)
+
+
+def dask_defaults() -> None:
+    """Dask's configuration with distributed's defaults (the nannies' pre-spawn environment
+    among them) before distributed is imported: read from its ``distributed.yaml`` as its
+    own ``distributed.config`` does on import (which imports all of distributed first)."""
+    import dask
+    import yaml
+
+    if "distributed" in sys.modules:
+        return
+    spec = importlib.util.find_spec("distributed")
+    if spec is None or spec.origin is None:
+        return                          # (then importing distributed fails, and says so)
+    path = Path(spec.origin).parent / "distributed.yaml"
+    with contextlib.suppress(OSError):
+        dask.config.update_defaults(yaml.safe_load(path.read_text()))
+
+
+def start_forkserver(environ: dict[str, Any]) -> None:
+    """Start this process's forkserver (:data:`FORKSERVER_PRELOAD`) with the environment
+    Dask's nannies give the processes they start.
+
+    Dask's nanny sets its pre-spawn environment (``environ``, with ``PYTHONHASHSEED`` 6640
+    unless it names a seed) in this process's ``os.environ`` before it starts each worker
+    process; the forkserver, whose environment its workers inherit, is started here the same
+    way, before the first nanny. (Dask's own forkserver preload, set as it first uses the
+    context, does not apply to a server already running.)"""
+    env = {k: str(v) for k, v in environ.items()}
+    if env.get("PYTHONHASHSEED") in (None, "0"):
+        env["PYTHONHASHSEED"] = "6640"
+    os.environ.update(env)
+    multiprocessing.get_context("forkserver").set_forkserver_preload(list(FORKSERVER_PRELOAD))
+    multiprocessing.forkserver.ensure_running()
 
 
 def worker_environ(environ: dict[str, Any]) -> dict[str, Any]:

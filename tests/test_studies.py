@@ -169,10 +169,14 @@ def _worker_state(argument: dict) -> dict:
 
     import dask
 
+    parent = Path(f"/proc/{os.getppid()}")
     return {"status": "ok", "trim": os.environ.get("MALLOC_TRIM_THRESHOLD_"),
             "preloaded": [p.name for p in get_worker().preloads],
             "omp": os.environ.get("OMP_NUM_THREADS"),
             "profiler": dask.config.get("distributed.worker.profile.enabled"),
+            "forked by": ("forkserver" if b"forkserver" in (parent / "cmdline").read_bytes()
+                          else "another process"),
+            "its threads": len(list((parent / "task").iterdir())),
             "worker": os.getpid()}
 
 
@@ -180,8 +184,10 @@ def test_local_cluster_workers_preload_and_keep_glibcs_malloc_defaults():
     """gaitopt's LocalCluster: workers start with gaitopt.cases imported, without Dask's
     MALLOC_TRIM_THRESHOLD_ (12 % more CPU per sweep case, gaitopt.parallel) and without the
     statistical profiler, the rest of Dask's worker environment kept (OMP_NUM_THREADS=1).
-    Workers started ahead serve two run_tasks calls (one worker process for both), and once
-    released take no more cases."""
+    They are forked by the standard library's forkserver, a process of one thread (no lock
+    of another thread inherited). Workers started ahead
+    serve two run_tasks calls (one worker process for both), and once released take no more
+    cases."""
     assert worker_environ({"MALLOC_TRIM_THRESHOLD_": 65536, "OMP_NUM_THREADS": 1}) == {
         "OMP_NUM_THREADS": 1}
     backend = Backend("dask", 1)
@@ -195,7 +201,8 @@ def test_local_cluster_workers_preload_and_keep_glibcs_malloc_defaults():
             run_tasks([Task("other", _worker_state, {})], Backend("dask", 2), workers=workers)
     pid = first["env"].pop("worker")
     assert first["env"] == {"status": "ok", "trim": None, "preloaded": list(WORKER_PRELOAD),
-                            "omp": "1", "profiler": False}
+                            "omp": "1", "profiler": False, "forked by": "forkserver",
+                            "its threads": 1}
     assert again["again"]["worker"] == pid
 
 

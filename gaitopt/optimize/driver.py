@@ -401,8 +401,10 @@ def run(problem: Problem, callback: Callable[[int, float, float], None] | None =
                         "objective": s.objective, "speed": s.metrics.get("speed"),
                         **({"tail_first": tail} if tail is not None else {}),
                         **({"warm_start": note + (
-                            "; from them IPOPT failed, solved again from the point alone"
-                            if len(attempts) > 1 else "")} if i == 0 and note else {})})
+                            f"; from them IPOPT failed ({attempts[0].status} after "
+                            f"{attempts[0].iterations} iterations), solved again from the "
+                            "point alone" if len(attempts) > 1 else "")}
+                           if i == 0 and note else {})})
     ok = [i for i, s in enumerate(solutions) if s.success] or list(range(len(solutions)))
     best = min(ok, key=lambda i: solutions[i].objective)
     records[best]["chosen"] = True
