@@ -70,6 +70,7 @@ class _State:
     notice: str | None = None      # the program's one line, printed once
     deadline: float | None = None  # s after the signal for the watchdog to end the process
     aborts: list[Callable[[], None]] = field(default_factory=list)
+    lost: bool = False             # the signal's Interrupted was swallowed: raise it again
     lock: threading.RLock = field(default_factory=threading.RLock)   # notice, aborts
 
 
@@ -87,7 +88,30 @@ def _in_importlib(frame) -> bool:
     return frame is not None and frame.f_globals.get("__name__", "").startswith("importlib.")
 
 
+def _unraisable(unraisable) -> None:
+    """``sys.unraisablehook`` while :func:`handled`: an :class:`Interrupted` raised where
+    Python ignores exceptions (a weakref callback or a ``__del__`` run by the garbage
+    collector: seen in matplotlib's ``TransformNode`` callbacks at random moments of a job,
+    tests/test_interrupt.py) would be printed as "Exception ignored in" with a traceback and
+    lost. It is not printed; the same signal is sent again a moment later, and raised where
+    the program runs (:func:`_handler`). Anything else goes to the previous hook."""
+    if isinstance(unraisable.exc_value, Interrupted) and not _state.complete:
+        _state.lost = True
+        threading.Timer(0.005, os.kill, (os.getpid(), unraisable.exc_value.signum)).start()
+        return
+    _previous_unraisable(unraisable)
+
+
+_previous_unraisable = sys.unraisablehook
+
+
 def _handler(signum: int, frame) -> None:
+    if _state.lost and not _state.complete:
+        # the first signal's Interrupted was swallowed (_unraisable): raise it here instead
+        _state.lost = False
+        if _state.depth == 0:
+            raise Interrupted(_state.received or signum)
+        return                     # (a deferred block raises it at its end)
     if _state.received is not None or _state.complete:
         return                     # the first signal is being handled, or too late
     if _state.depth == 0 and _in_importlib(frame):
@@ -125,13 +149,17 @@ def handled(final: bool = False, notice: str | None = None,
     if threading.current_thread() is not threading.main_thread():
         yield
         return
+    global _previous_unraisable
     previous = {s: signal.signal(s, _handler) for s in SIGNALS}
+    hook, _previous_unraisable = sys.unraisablehook, sys.unraisablehook
+    sys.unraisablehook = _unraisable
     saved = (_state.received, _state.depth, _state.complete, _state.notice, _state.deadline)
     _state.received, _state.depth, _state.complete = None, 0, False
-    _state.notice, _state.deadline = notice, deadline
+    _state.notice, _state.deadline, _state.lost = notice, deadline, False
     try:
         yield
     finally:
+        sys.unraisablehook = hook
         if final:                  # (the state stays: a watchdog may still read it)
             for s in SIGNALS:
                 signal.signal(s, signal.SIG_IGN)

@@ -330,3 +330,42 @@ def test_an_interrupt_during_a_compile_ends_the_compiler_too(signum, rhs_only_ca
     assert res.exit_after_signal <= EXIT_WITHIN
     assert not survivors(res.children)
     assert {p.name for p in tmp_path.iterdir()} == before
+
+
+SWALLOWED = '''
+import os, signal, sys, time, weakref
+from gaitopt import interrupt
+
+class Node:
+    pass
+
+def callback(_):                 # the signal arrives while a weakref callback runs
+    os.kill(os.getpid(), signal.{name})
+    time.sleep(0.01)
+
+try:
+    with interrupt.handled(final=True):
+        node = Node()
+        ref = weakref.ref(node, callback)
+        del node                 # the callback runs here
+        start = time.monotonic()
+        while time.monotonic() - start < 5:
+            sum(range(1000))
+    print("not interrupted")
+except interrupt.Interrupted as exc:
+    print("interrupted", exc.signum)
+'''
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_inside_a_weakref_callback_still_interrupts_in_one_line(signum):
+    """Python ignores an exception raised in a weakref callback (or a ``__del__``): it prints
+    "Exception ignored in" with a traceback and goes on. A job's signal that lands there (seen
+    at random moments of a simulate job, in matplotlib's TransformNode callbacks during
+    garbage collection) must neither print that nor be lost: it is raised again where the
+    program runs, well within the 5 s the loop waits (it is sent again 5 ms later)."""
+    name = signal.Signals(signum).name
+    proc = subprocess.run([sys.executable, "-c", SWALLOWED.format(name=name)],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.stdout.strip() == f"interrupted {int(signum)}", proc.stdout + proc.stderr
+    assert proc.stderr == ""
