@@ -175,7 +175,7 @@ def test_start_backoff_takes_the_starts_excess_out_joint_by_joint(nlp, model, mo
     limited = type(nlp.limits)(nlp.limits.torque, nlp.limits.joint_speed,
                                nlp.limits.joint_angle, model)
     monkeypatch.setattr(nlp, "limits", limited)
-    run = type("Run", (), {"result": None})()
+    run = type("Run", (), {"samples": lambda self: None})()
     out = startup.start_backoff(nlp, run, {"tau_limit": 0.01}, most=0.5)
     keys = {"tau_limit", "tau_limit[1]"} | ({"envelope_limit[2]"} if model == "envelope"
                                             else set())
@@ -206,7 +206,7 @@ def test_a_start_no_rise_brings_within_limits_changes_the_optimum(monkeypatch):
     def fake_start(nlp_, sol, x_rest_):
         calls.append(sol)
         within = len(calls) > 1
-        run = type("Run", (), {"result": None})()    # its ratios: per_joint_ratios below
+        run = type("Run", (), {"samples": lambda self: None})()    # its ratios: per_joint_ratios below
         return sol, startup.Startup(1.0, 20.0, 0.0 if within else 0.06, within, 1), run
 
     monkeypatch.setattr(driver, "start_within_limits", fake_start)
@@ -243,7 +243,7 @@ def test_the_last_start_backoff_scales_the_whole_gait(monkeypatch):
     nlp, x_rest = build_nlp(problem)
     first = nlp.solve(driver.initial_guess(nlp, x_rest, 30))
     bisections, slowest = [], []
-    run = type("Run", (), {"result": None})()
+    run = type("Run", (), {"samples": lambda self: None})()
 
     def fake_start(nlp_, sol, x_rest_):
         bisections.append(sol)
@@ -288,7 +288,7 @@ def test_the_refinement_takes_a_starts_excess_out_in_its_first_resolve(violation
     problem = make_problem("max_speed.yaml", optimize={"verification": {"settle_cycles": 0}})
     nlp, x_rest = build_nlp(problem)
     first = nlp.solve(driver.initial_guess(nlp, x_rest, 30))
-    run = type("Run", (), {"result": None})()
+    run = type("Run", (), {"samples": lambda self: None})()
     monkeypatch.setattr(driver, "slowest_start", lambda nlp_, sol, x: (violation, run))
     monkeypatch.setattr(startup, "per_joint_ratios", lambda run_, limits: _ratios(
         nlp, {("tau", 1): 1 + violation, ("envelope", 1): 1 + violation}))

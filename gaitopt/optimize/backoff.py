@@ -38,6 +38,12 @@ def parse(text: str) -> tuple[str, int | None]:
     return found.group("name"), None if joint is None else int(joint)
 
 
+def keys_of(backoff: Mapping[str, float], name: str) -> list[str]:
+    """The keys of limit ``name`` a change to every joint's rows touches: its own, and each
+    joint's key of it in ``backoff``."""
+    return [name] + [k for k in backoff if k != name and parse(k)[0] == name]
+
+
 def of_row(backoff: Mapping[str, float], name: str, joint: int) -> float:
     """The back-off of joint ``joint``'s rows of limit ``name`` (0: not tightened)."""
     own = key(name, joint)
@@ -49,7 +55,7 @@ def added(backoff: Mapping[str, float], name: str, over: float, most: float
     """``backoff`` with ``over`` added to every joint's rows of limit ``name`` (its own
     key and each joint's key of it), each capped at ``most``."""
     out = dict(backoff)
-    for k in [name] + [k for k in out if k != name and parse(k)[0] == name]:
+    for k in keys_of(out, name):
         out[k] = min(most, out.get(k, 0.0) + over)
     return out
 
@@ -70,6 +76,6 @@ def scaled(backoff: Mapping[str, float], name: str, ratio: float, most: float
     > 1: 1 - b' = (1 - b) / ratio for its own key and each joint's key of it (each from its
     own b), at most ``most``."""
     out = dict(backoff)
-    for k in [name] + [k for k in out if k != name and parse(k)[0] == name]:
+    for k in keys_of(out, name):
         out[k] = min(most, 1 - (1 - out.get(k, 0.0)) / ratio)
     return out

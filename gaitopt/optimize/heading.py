@@ -114,6 +114,7 @@ def forward_start(nlp: GaitNLP, w: np.ndarray, p: np.ndarray,
         return w, note
     mirror = nlp.tl.unpack(nlp.theta_from_p(p_m))
     note.update(mirrored=True, mirrored_phase_lags=mirror["phase_lags"].tolist(),
+                fin_phase_negated=bool(np.any(mirror["fin_phase"] != theta["fin_phase"])),
                 mirrored_fin_phase=mirror["fin_phase"].tolist(),
                 mirrored_forward_distance_m=forward_distance(nlp, w_m))
     return w_m, note
@@ -125,6 +126,7 @@ def notice(note: dict) -> str:
     if note["mirrored"]:
         new = ", ".join(f"{v:.3g}" for v in note["mirrored_phase_lags"])
         return (f"the start swims tail first (phase lags [{lags}] rad): solved from its "
-                f"mirrored travelling wave (phase lags [{new}] rad, fin phase negated)")
+                f"mirrored travelling wave (phase lags [{new}] rad"
+                + (", fin phase negated)" if note["fin_phase_negated"] else ")"))
     return (f"the start swims tail first (phase lags [{lags}] rad) and is solved as given "
             f"({note['why_not']}); its solve may end at zero speed")

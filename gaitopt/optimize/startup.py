@@ -35,11 +35,10 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..fromrest import Settled, perturbed_start, settle
-from ..metrics import Run, Samples, evaluate, peak_servo_usage
-from ..simulate import SimulationResult
+from ..metrics import Samples
 from . import backoff as backoffs
 from .nlp import GaitNLP, Limits, NLPSolution
-from .verify import from_rest_samples, settle_rule
+from .verify import from_rest_samples, sample_ratios, settle_rule
 
 BISECTIONS = 6           # a within a factor 64^(1/64) ~ 1.07 of the largest that passes
 SLOWEST = 1 / 64         # the slowest rise tried, relative to the robot's rate
@@ -80,14 +79,12 @@ def start_violation(nlp: GaitNLP, p: np.ndarray, x_rest: np.ndarray) -> float:
     return start_run(nlp, p, x_rest)[0]
 
 
-def start_excess(run: Run, limits: Limits) -> float:
+def start_excess(samples: Samples, limits: Limits) -> float:
     """Relative violation of the limits over a run's samples (0: within): the servo model's
-    use (:func:`gaitopt.metrics.peak_servo_usage`) and the joint angle, each over its limit,
-    minus 1."""
-    s = Samples.of(run)
-    phi = evaluate({"phi": "peak_joint_angle"}, s)["phi"] / limits.joint_angle
-    use = peak_servo_usage(s, limits.torque, limits.joint_speed, limits.model)
-    return max(0.0, use - 1, phi - 1)
+    use and the joint angle (:func:`gaitopt.optimize.verify.sample_ratios`), each over its
+    limit, minus 1."""
+    ratios = sample_ratios(samples, limits)
+    return max(0.0, ratios["servo"] - 1, ratios["phi"] - 1)
 
 
 def coarse_stride(samples_per_cycle: int) -> int:
@@ -193,7 +190,7 @@ def start_backoff(nlp: GaitNLP, run: Settled, backoff: dict[str, float],
     gait's, by rho^WHOLE_GAIT_EXPONENT). Joint by joint first all the same: the 16-link
     optimum verified at 1.169 m/s against 1.131 m/s when every joint's servo rows took the
     whole excess."""
-    ratios = per_joint_ratios(run.result, nlp.limits)
+    ratios = per_joint_ratios(run.samples(), nlp.limits)
     out = dict(backoff)
     if per_joint:
         for quantity, values in ratios.items():
@@ -228,13 +225,12 @@ START_LIMITS = {"tau": "tau_limit", "dphi": "dphi_limit", "phi": "phi_limit",
                 "envelope": "envelope_limit"}
 
 
-def per_joint_ratios(run: SimulationResult, limits: Limits) -> dict[str, np.ndarray]:
-    """A run's peak over each limit, per joint (each shape (n_joints,); 1 is on the limit):
+def per_joint_ratios(s: Samples, limits: Limits) -> dict[str, np.ndarray]:
+    """The samples' peak over each limit, per joint (each shape (n_joints,); 1 is on the limit):
     ``tau`` max |tau_j| / tau_s, ``dphi`` max |dphi_j| / omega_0, ``phi`` max |phi_j| /
     phi_max and, under the envelope model, ``envelope`` max |tau_j / tau_s + dphi_j /
     omega_0| (the rows of gaitopt.metrics.servo_usage, joint by joint). Row j is joint j of
     the model's outputs, the joint of the NLP's path rows j (GaitNLP.g_joints)."""
-    s = Samples.of(run)
     u, v = s.outputs["tau"] / limits.torque, s.outputs["dphi"] / limits.joint_speed
     out = {"tau": np.max(np.abs(u), axis=1), "dphi": np.max(np.abs(v), axis=1),
            "phi": np.max(np.abs(s.outputs["phi"]), axis=1) / limits.joint_angle}

@@ -290,9 +290,14 @@ def from_rest_samples(nlp: GaitNLP) -> int:
 
 
 def limit_ratios(run: SimulationResult, L: Limits) -> dict[str, float]:
-    """A run's peaks over its limits: torque, joint speed and angle (each over its box limit)
-    and the use of the limit model (:func:`gaitopt.metrics.peak_servo_usage`); 1 is on it."""
-    samples = Samples.of(run)
+    """A run's peaks over its limits (:func:`sample_ratios` of all its samples)."""
+    return sample_ratios(Samples.of(run), L)
+
+
+def sample_ratios(samples: Samples, L: Limits) -> dict[str, float]:
+    """The samples' peaks over the limits: torque, joint speed and angle (each over its box
+    limit) and the use of the limit model (:func:`gaitopt.metrics.peak_servo_usage`); 1 is
+    on it."""
     peaks = evaluate({"tau": "peak_servo_torque", "dphi": "peak_joint_speed",
                       "phi": "peak_joint_angle"}, samples)
     return {"tau": peaks["tau"] / L.torque, "dphi": peaks["dphi"] / L.joint_speed,
