@@ -129,7 +129,8 @@ CASES = [
          robot_text="- head\n- body\n"),
     Case("robot-file-missing", (P, "robot:", "nope.yaml", "not found"),
          problem=set_("robot", "robots/nope.yaml")),
-    Case("robot-file-is-a-folder", (P, "robot:", "not found"), problem=set_("robot", "robots")),
+    Case("robot-file-is-a-folder", (P, "robot:", "is a folder, not a file"),
+         problem=set_("robot", "robots")),
     # ---- unknown keys
     Case("unknown-top-level-key", (P, "gaits: unknown key"), problem=set_("gaits", {})),
     Case("unknown-nested-key", (P, "gait.drve: unknown key"), problem=set_("gait.drve", 5)),
@@ -294,6 +295,26 @@ CASES = [
     Case("nan-optimize-bound", (P, "optimize.variables.frequency.min", "nan", "finite"),
          command="optimize", problem=set_("optimize", _optimize(
              variables__frequency={"min": float("nan"), "max": 2.5}))),
+    # ---- YAML's true/false where a number is expected (pydantic's lax mode reads 1 and 0)
+    Case("boolean-substeps", (P, "optimize.transcription.substeps", "expected a number",
+                              "True"),
+         command="optimize", problem=set_("optimize", _optimize(
+             transcription={"intervals": 40, "substeps": True}))),
+    Case("boolean-bound", (P, "optimize.variables.frequency.max", "expected a number"),
+         command="optimize", problem=set_("optimize", _optimize(
+             variables__frequency={"min": 0.5, "max": True}))),
+    Case("boolean-torque-limit", (P, "optimize.limits.torque", "expected a number", "False"),
+         command="optimize", problem=set_("optimize", _optimize(limits__torque=False))),
+    Case("boolean-objective-weight", (P, "optimize.objective.terms", "expected a number"),
+         command="optimize", problem=set_("optimize", _optimize(
+             objective={"terms": {"max_speed": True}}))),
+    # ---- a misspelt choice in a tagged union: the field, not the union's member, named
+    Case("misspelt-objective", (P, "optimize.objective: Input should be", "'max_sped'"),
+         command="optimize", absent=("literal[",),
+         problem=set_("optimize", _optimize(objective="max_sped"))),
+    Case("misspelt-weighted-objective", (P, "optimize.objective.terms.max_sped: Input"),
+         command="optimize", absent=("[key]",), problem=set_("optimize", _optimize(
+             objective={"terms": {"max_sped": 1.0}}))),
     Case("duration-shorter-than-one-cycle",
          (P, "simulation.duration", "shorter than one cycle", "1.65 Hz"),
          problem=set_("simulation.duration", 1.0e-9)),

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from typing import Annotated, Any
 
 import annotated_types
-from pydantic import BaseModel, BeforeValidator, ConfigDict
+from pydantic import BaseModel, BeforeValidator, ConfigDict, ValidationInfo, field_validator
 from pydantic.fields import FieldInfo
 
 from ..reader import quote
@@ -111,8 +111,60 @@ Angle = si("rad")
 Dimensionless = si("1")
 
 
+def _leaf_types(annotation: Any) -> set[Any]:
+    """The types a value of ``annotation`` (or an item of it) may finally be: through
+    ``Annotated``, unions, ``list``/``tuple``/``dict`` values; a ``Literal`` counts as one
+    leaf, ``"literal"``."""
+    origin = typing.get_origin(annotation)
+    if origin is Annotated:
+        return _leaf_types(typing.get_args(annotation)[0])
+    if origin is typing.Literal:
+        return {"literal"}
+    if origin is None:
+        return {annotation}
+    args = typing.get_args(annotation)
+    if origin is dict:
+        args = args[1:]
+    return set().union(*(_leaf_types(a) for a in args if a is not Ellipsis)) or {origin}
+
+
+_NUMERIC_FIELDS: dict[tuple[type, str], bool] = {}
+
+
+def _numbers_only(model: type[BaseModel], name: str) -> bool:
+    """Whether a field holds numbers (or lists, tuples, mappings of them) and never a bool;
+    an SI field (:func:`si`) refuses bools itself, naming its unit."""
+    key = (model, name)
+    if key not in _NUMERIC_FIELDS:
+        field = model.model_fields[name]
+        leaves = _leaf_types(field.annotation)
+        _NUMERIC_FIELDS[key] = (not unit_of(field) and bool(leaves & {int, float})
+                                and leaves <= {int, float, type(None), "literal"})
+    return _NUMERIC_FIELDS[key]
+
+
+def _contains_bool(value: Any) -> bool:
+    if isinstance(value, bool):
+        return True
+    if isinstance(value, (list, tuple)):
+        return any(_contains_bool(v) for v in value)
+    if isinstance(value, dict):
+        return any(_contains_bool(v) for v in value.values())
+    return False
+
+
 class Frozen(BaseModel):
     """The base of every schema: unknown keys refused, immutable, finite numbers only."""
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    @field_validator("*", mode="before")
+    @classmethod
+    def _no_booleans_as_numbers(cls, value: Any, info: ValidationInfo) -> Any:
+        """Refuse ``true``/``false`` where a number is expected: pydantic's lax mode reads
+        them as 1 and 0 (``substeps: yes`` was one substep, ``max: true`` a bound of 1)."""
+        if (info.field_name is not None and _numbers_only(cls, info.field_name)
+                and _contains_bool(value)):
+            raise ValueError(f"expected a number, got {quote(value)}")
+        return value
 

@@ -9,7 +9,7 @@ from pydantic import ValidationError
 from .. import dotted
 from ..reader import field_name, quote
 from .base import FieldError
-from .optimize import STARTS_TAGS
+from .optimize import UNION_TAGS
 
 
 def error_location(err: ValidationError) -> list[Any]:
@@ -18,8 +18,12 @@ def error_location(err: ValidationError) -> list[Any]:
     cause = first.get("ctx", {}).get("error")
     extra = dotted.split(cause.field) if isinstance(cause, FieldError) else []
     loc = list(first["loc"])
-    if loc[:2] == ["optimize", "starts"] and len(loc) > 2 and loc[2] in STARTS_TAGS:
-        del loc[2]                        # the union's tag (a list, or a sample) is no field
+    # a tagged union's tag (a list or a sample of starts, one objective or a weighted sum)
+    # is no field
+    loc = [part for i, part in enumerate(loc)
+           if not (i and part in UNION_TAGS.get(str(loc[i - 1]), ()))]
+    if loc and loc[-1] == "[key]":          # a mapping's key: the key itself names it
+        loc.pop()
     return [*loc, *extra]
 
 

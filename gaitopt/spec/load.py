@@ -219,9 +219,17 @@ def _robot_path(spec: ProblemSpec, where: str, base_dir: Path,
     if robots is not None and found:
         robots.paths[base_dir, spec.robot] = path
     if not found:
-        raise ProblemError(f"{where}: robot: robot file {quote(spec.robot)} not found "
+        what = "is a folder, not a file" if _is_dir(path) else "not found"
+        raise ProblemError(f"{where}: robot: robot file {quote(spec.robot)} {what} "
                            f"(looked at {quote(str(path), 2 * QUOTE_CHARS)})")
     return path
+
+
+def _is_dir(path: Path) -> bool:
+    try:
+        return path.is_dir()
+    except (OSError, ValueError):
+        return False
 
 
 def problem_from_dict(raw: dict[str, Any], where: str, base_dir: Path,

@@ -182,6 +182,19 @@ Starts = Annotated[
     Discriminator(_starts_kind)]
 
 
+def _objective_kind(value: Any) -> str:
+    return "weighted" if isinstance(value, (dict, Weighted)) else "single"
+
+
+# one objective by name, or a weighted sum (a mapping); the tags are left out of messages
+OBJECTIVE_TAGS = ("single", "weighted")
+Objectives = Annotated[Annotated[Objective, Tag("single")]
+                       | Annotated[Weighted, Tag("weighted")], Discriminator(_objective_kind)]
+
+# the tags of a union field, by the field's name, for error messages (gaitopt.spec.errors)
+UNION_TAGS = {"starts": STARTS_TAGS, "objective": OBJECTIVE_TAGS}
+
+
 def is_study(spec: "OptimizeSpec | None") -> bool:
     """Whether an optimize section asks for sampled starts or a Pareto front."""
     return spec is not None and (spec.pareto is not None
@@ -213,7 +226,7 @@ def check_studies(spec: "OptimizeSpec") -> None:
 
 class OptimizeSpec(Frozen):
     kind: Literal["periodic", "transient"] = "periodic"
-    objective: Objective | Weighted = "max_speed"
+    objective: Objectives = "max_speed"
     min_speed: float | None = Field(None, gt=0, description="average forward speed >= [m/s]")
     level: bool = Field(True, description="periodic: no net Z over a cycle (pins the pitch)")
     mean_pitch: float | None = Field(None, description="periodic: pin the mean pitch [rad] "
