@@ -11,7 +11,11 @@ case's own ``wall_time``) and the CPU time it took in its worker, so the gaps ar
 not a case's work: the cluster's start, the round trips, and the idle tail of a worker
 waiting for the other; a case that took longer on 2 workers than on 1 for the same CPU
 time waited for a core. Then the parts that run in this process alone (the final run) and
-the total. Printed with the load average, since the machine may be shared.
+the total. Printed with the load average, since the machine may be shared; and the CPU
+time of this process (client, scheduler, nannies) and of the forkserver with its workers.
+With runs on 1 and on n workers, where the n-worker run loses against 1/n of the 1-worker
+run (:func:`split_loss`): the start, the cases' extra CPU time, the cases' wait for a core,
+the round trips between cases and the tail.
 """
 
 from __future__ import annotations
@@ -19,8 +23,10 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import resource
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -28,35 +34,125 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 if __name__ != "__mp_main__":
     from bench_sweep import multistart_problem  # noqa: E402
     from bench_sweep import PROBLEM  # noqa: E402
-    from gaitopt.parallel import Backend, Workers, run_tasks  # noqa: E402
+    from gaitopt.parallel import Backend, Workers, forkserver_ended, run_tasks  # noqa: E402
     import gaitopt.studies as studies  # noqa: E402
     from gaitopt.studies import multistart_tasks, run_multistart, simulation_tasks  # noqa: E402
     from gaitopt.sweep import load_sweep, simulator_for  # noqa: E402
 
 
 def cpu_timed(function):
-    """``function`` with the CPU time its call took in the worker added to its record."""
+    """``function`` with the CPU time its call took in the worker added to its record, and
+    the worker process's CPU time so far (its start and its Dask chores included)."""
     def timed(argument):
         c0 = time.process_time()
         record = function(argument)
-        return {**record, "cpu_time": time.process_time() - c0}
+        c1 = time.process_time()
+        return {**record, "cpu_time": c1 - c0, "worker_cpu": c1}
     timed.__name__ = timed.__qualname__ = f"cpu_timed_{function.__name__}"
     return timed
 
 
-def multistart_timeline(problem, jobs: int) -> None:
-    """One multi-start on ``jobs`` Dask workers, printed case by case."""
-    t0 = time.perf_counter()
+def own_cpu() -> float:
+    """CPU time of this process so far [s] (all its threads: the client, the scheduler,
+    the nannies, the final run)."""
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
+def children_cpu() -> float:
+    """CPU time of this process's reaped children [s]: the forkserver, once it has exited,
+    with the worker processes it forked and reaped."""
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+@dataclass(frozen=True)
+class Run:
+    """One multi-start's timeline, as :func:`split_loss` compares two."""
+
+    jobs: int
+    starts: float                     # workers' start to the last start's record [s]
+    first: dict[int, float]           # worker -> its first case's start [s]
+    busy: dict[int, float]            # worker -> its cases' wall time [s]
+    gaps: dict[int, float]            # worker -> its idle time between cases [s]
+    ends: dict[int, float]            # worker -> its last case's record [s]
+    cpu: float                        # the cases' CPU time in the workers [s]
+
+
+def timeline_of(jobs: int, starts: float, records, arrivals) -> Run:
+    """The per-worker figures of ``records`` (each with ``wall_time``, ``worker`` and
+    ``cpu_time``) received at ``arrivals``."""
+    first, busy, gaps, ends = {}, {}, {}, {}
+    for w in sorted({r["worker"] for r in records.values()}):
+        mine = sorted((arrivals[k] - r["wall_time"], arrivals[k])
+                      for k, r in records.items() if r["worker"] == w)
+        first[w], ends[w] = mine[0][0], mine[-1][1]
+        busy[w] = sum(b - a for a, b in mine)
+        gaps[w] = sum(b[0] - a[1] for a, b in zip(mine, mine[1:]))
+    return Run(jobs, starts, first, busy, gaps, ends,
+               sum(r.get("cpu_time", math.nan) for r in records.values()))
+
+
+def split_loss(one: Run, many: Run) -> None:
+    """Where the run on ``many.jobs`` workers loses against ``1/jobs`` of the 1-worker run.
+
+    Each worker's last record comes at its first case's start plus its cases' wall time
+    plus its gaps, so with n workers
+
+        T_n - T_1/n = (mean first start - first start_1/n)       the start
+                    + (sum of busy_n - busy_1)/n                 the cases took longer
+                    + (sum of gaps_n - gaps_1)/n                 the round trips
+                    + (T_n - mean last record)                   the tail: a worker idle
+                    - (T_1 - last record_1)/n                    (0: the 1-worker run's end)
+
+    and the cases' extra wall time splits into their extra CPU time (/n) and the rest
+    (waiting for a core: other processes', or this process's)."""
+    n = many.jobs
+    mean = lambda d: sum(d.values()) / len(d)            # noqa: E731
+    parts = {
+        "the start (the workers' first case)": mean(many.first) - mean(one.first) / n,
+        "the cases' extra CPU time": (many.cpu - one.cpu) / n,
+        "the cases waiting for a core": ((sum(many.busy.values()) - mean(one.busy))
+                                         - (many.cpu - one.cpu)) / n,
+        "the round trips between cases": (sum(many.gaps.values()) - mean(one.gaps)) / n,
+        "the tail (a worker idle at the end)": many.starts - mean(many.ends),
+        "(the 1-worker run's end)": -(one.starts - mean(one.ends)) / n,
+    }
+    print(f"{n} workers against 1/{n} of 1 worker: starts {many.starts:.2f} s against "
+          f"{one.starts / n:.2f} s ({one.starts / many.starts:.2f}x), "
+          f"{many.starts - one.starts / n:+.2f} s:")
+    for name, value in parts.items():
+        print(f"  {name:40s} {value:+6.2f} s")
+    print(f"  {'(sum)':40s} {sum(parts.values()):+6.2f} s; the cases' CPU time "
+          f"{one.cpu:.2f} s on 1 worker, {many.cpu:.2f} s on {n} "
+          f"({many.cpu / one.cpu - 1:+.1%})")
+
+
+def multistart_timeline(problem, jobs: int) -> Run:
+    """One multi-start on ``jobs`` Dask workers, printed case by case, with the CPU time of
+    this process until the last start was left running (before the final run begins: the
+    client, the scheduler and the nannies' share) and of the forkserver and workers."""
+    t0, c0, k0 = time.perf_counter(), own_cpu(), children_cpu()
     arrivals: dict[str, float] = {}
+    client: list[float] = []
 
     def on_record(case_id, record, done, total):
         arrivals[case_id] = time.perf_counter() - t0
+        if done == total - 1:
+            client.append(own_cpu() - c0)
 
     outcome = run_multistart(problem, Backend("dask", jobs), on_record=on_record)
+    forkserver_ended()
+    records = {**outcome.records, "own_gait": outcome.own}
+    cases = sum(r.get("cpu_time", 0.0) for r in records.values())
     print(f"{jobs} worker(s), load average {os.getloadavg()[0]:.2f}: starts "
           f"{outcome.wall_times['starts']:.2f} s, final {outcome.wall_times['final']:.2f} s, "
-          f"total {outcome.wall_times['total']:.2f} s")
-    show({**outcome.records, "own_gait": outcome.own}, arrivals)
+          f"total {outcome.wall_times['total']:.2f} s; CPU: the cases {cases:.2f} s, this "
+          f"process until one start was left {client[0] if client else math.nan:.2f} s (in "
+          f"all {own_cpu() - c0:.2f} s), the forkserver and workers "
+          f"{children_cpu() - k0:.2f} s")
+    show(records, arrivals)
+    return timeline_of(jobs, outcome.wall_times["starts"], records, arrivals)
 
 
 def sweep_timeline(sweep, backend) -> None:
@@ -87,9 +183,11 @@ def show(records, arrivals) -> None:
                       for k, r in records.items() if r["worker"] == w)
         busy = sum(m[1] - m[0] for m in mine)
         gaps = sum(b[0] - a[1] for a, b in zip(mine, mine[1:]))
+        total = max((r.get("worker_cpu", math.nan) for r in records.values()
+                     if r["worker"] == w), default=math.nan)
         print(f"  worker {w}: {len(mine)} cases, busy {busy:.2f} s, first case starts at "
               f"{mine[0][0]:.2f} s, last ends at {mine[-1][1]:.2f} s, idle between cases "
-              f"{gaps:.2f} s")
+              f"{gaps:.2f} s; its CPU time {total:.2f} s by its last case's end")
         for start, end, k, its, cpu in mine:
             print(f"    {k:10s} {start:6.2f} -> {end:6.2f} ({end - start:5.2f} s, CPU "
                   f"{cpu:5.2f} s, {its} iterations)")
@@ -115,8 +213,11 @@ def main() -> None:
     problem = multistart_problem(args.starts)
     tasks, _ = multistart_tasks(problem)
     tasks[0].function(tasks[0].argument)        # the compiled functions cached first
-    for jobs in args.jobs:
-        multistart_timeline(problem, jobs)
+    runs = [multistart_timeline(problem, jobs) for jobs in args.jobs]
+    ones = [r for r in runs if r.jobs == 1]
+    for many in (r for r in runs if r.jobs > 1):
+        for one in ones:
+            split_loss(one, many)
 
 
 if __name__ == "__main__":
