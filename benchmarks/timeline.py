@@ -77,6 +77,7 @@ class Run:
     gaps: dict[int, float]            # worker -> its idle time between cases [s]
     ends: dict[int, float]            # worker -> its last case's record [s]
     cpu: float                        # the cases' CPU time in the workers [s]
+    walls: dict[str, float]           # case -> its wall time [s], in submission order
 
 
 def timeline_of(jobs: int, starts: float, records, arrivals) -> Run:
@@ -89,8 +90,19 @@ def timeline_of(jobs: int, starts: float, records, arrivals) -> Run:
         first[w], ends[w] = mine[0][0], mine[-1][1]
         busy[w] = sum(b - a for a, b in mine)
         gaps[w] = sum(b[0] - a[1] for a, b in zip(mine, mine[1:]))
+    order = ["own_gait", *sorted(k for k in records if k != "own_gait")]
     return Run(jobs, starts, first, busy, gaps, ends,
-               sum(r.get("cpu_time", math.nan) for r in records.values()))
+               sum(r.get("cpu_time", math.nan) for r in records.values()),
+               {k: records[k]["wall_time"] for k in order if k in records})
+
+
+def packed(lengths: list[float], workers: int) -> float:
+    """When the last of ``lengths`` ends, each started in turn on the first free worker
+    (as the scheduler does: one case at a time per worker)."""
+    free = [0.0] * workers
+    for length in lengths:
+        free[free.index(min(free))] += length
+    return max(free)
 
 
 def split_loss(one: Run, many: Run) -> None:
@@ -126,6 +138,13 @@ def split_loss(one: Run, many: Run) -> None:
     print(f"  {'(sum)':40s} {sum(parts.values()):+6.2f} s; the cases' CPU time "
           f"{one.cpu:.2f} s on 1 worker, {many.cpu:.2f} s on {n} "
           f"({many.cpu / one.cpu - 1:+.1%})")
+    # what the order could win: the 1-worker run's cases (undisturbed by a second worker)
+    # packed onto n workers in the order submitted, and longest first (knowing every
+    # case's length beforehand, which no estimate does), against a perfect split
+    lengths = list(one.walls.values())
+    print(f"  the 1-worker run's case times on {n} workers: in the order submitted "
+          f"{packed(lengths, n):.2f} s, longest first {packed(sorted(lengths, reverse=True), n):.2f}"
+          f" s, a perfect split {sum(lengths) / n:.2f} s")
 
 
 def multistart_timeline(problem, jobs: int) -> Run:
