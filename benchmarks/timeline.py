@@ -142,9 +142,10 @@ def split_loss(one: Run, many: Run) -> None:
     # packed onto n workers in the order submitted, and longest first (knowing every
     # case's length beforehand, which no estimate does), against a perfect split
     lengths = list(one.walls.values())
+    longest_first = packed(sorted(lengths, reverse=True), n)
     print(f"  the 1-worker run's case times on {n} workers: in the order submitted "
-          f"{packed(lengths, n):.2f} s, longest first {packed(sorted(lengths, reverse=True), n):.2f}"
-          f" s, a perfect split {sum(lengths) / n:.2f} s")
+          f"{packed(lengths, n):.2f} s, longest first {longest_first:.2f} s, a perfect "
+          f"split {sum(lengths) / n:.2f} s")
 
 
 def multistart_timeline(problem, jobs: int) -> Run:
