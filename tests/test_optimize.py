@@ -422,6 +422,29 @@ def test_multipliers_warm_start_a_resolve_of_the_same_nlp():
                                                  sol.multipliers.lam_x))
 
 
+def test_a_resolve_from_an_optimum_alone_starts_at_a_small_barrier():
+    """A re-solve from an optimum's point alone under a 1 % back-off (the refinement's when a
+    warm start is not used: gaitopt.optimize.driver.resolve_backed_off): from nlp.RESTART_MU
+    it keeps to the optimum next to the point, the one the warm start with IPOPT's
+    multipliers reaches, to 1e-6 relative (a twentieth of the 2.1e-5 to the neighbouring
+    optimum the default barrier 0.1 finds from the point: the test above; IPOPT's tol is
+    1e-8), in fewer iterations than from 0.1, where the barrier summed over the path rows
+    first pulls the point back towards a slower gait. A start from an optimum takes no
+    multipliers (ValueError)."""
+    problem = make_problem("max_speed.yaml", optimize={"verification": {"settle_cycles": 0}})
+    nlp, x_rest = build_nlp(problem)
+    sol = nlp.solve(initial_guess(nlp, x_rest, 30))
+    backoff = {"tau_limit": 0.01, "dphi_limit": 0.01}
+    cold = nlp.solve(sol.w, backoff=backoff)
+    warm = nlp.solve(sol.w, backoff=backoff, multipliers=sol.multipliers)
+    near = nlp.solve(sol.w, backoff=backoff, from_optimum=True)
+    assert cold.success and warm.success and near.success
+    assert near.objective == pytest.approx(warm.objective, rel=1e-6)
+    assert near.iterations < cold.iterations
+    with pytest.raises(ValueError, match="without multipliers"):
+        nlp.solve(sol.w, multipliers=sol.multipliers, from_optimum=True)
+
+
 def test_a_guess_beyond_the_servo_limits_is_slowed_within_them():
     """The shipped max-speed gait (1.65 Hz, peak torque ~0.37 N*m) under servos of 0.15 N*m
     exceeds them about 2.5 times over; the periodic guess is slowed

@@ -557,15 +557,17 @@ def effective(backoff: dict[str, float], key: str) -> float:
 
 
 def solve_warm(nlp: GaitNLP, w: np.ndarray, multipliers: Multipliers | None,
-               **solve) -> list[NLPSolution]:
+               from_optimum: bool = False, **solve) -> list[NLPSolution]:
     """The NLP solved from ``w`` and IPOPT's ``multipliers`` (a primal-dual warm start), and
     again from ``w`` alone if that fails; from ``w`` alone without multipliers. Every
-    attempt, in order (the last is the answer; their work is all counted)."""
+    attempt, in order (the last is the answer; their work is all counted).
+    ``from_optimum``: ``w`` is an optimum of this NLP under other bounds, so that a start from
+    it alone begins at a small barrier (gaitopt.optimize.nlp.RESTART_MU)."""
     attempts = []
     if multipliers is not None:
         attempts.append(nlp.solve(w, multipliers=multipliers, **solve))
     if not attempts or not attempts[0].success:        # from the primal point
-        attempts.append(nlp.solve(w, **solve))
+        attempts.append(nlp.solve(w, from_optimum=from_optimum, **solve))
     return attempts
 
 
@@ -600,9 +602,11 @@ def resolve_backed_off(nlp: GaitNLP, sol: NLPSolution, backoff: dict[str, float]
     attempt's iterations and time summed).
 
     A warm start keeps to the optimum next to its point, where a start from the point alone
-    (barrier 0.1) may find a neighbouring one (the 16-link robot's second start back-off:
-    2.3e-4 slower warm; :data:`FAR_BACKOFF`)."""
-    attempts = solve_warm(nlp, sol.w, sol.multipliers if warm else None, backoff=backoff)
+    may find a neighbouring one (the 16-link robot's second start back-off: 2.3e-4 slower
+    warm than from the point alone at IPOPT's default barrier 0.1; :data:`FAR_BACKOFF`). The
+    start from the point alone begins at the barrier RESTART_MU (gaitopt.optimize.nlp)."""
+    attempts = solve_warm(nlp, sol.w, sol.multipliers if warm else None, from_optimum=True,
+                          backoff=backoff)
     new = attempts[-1]
     return new, {"backoff": dict(backoff), "return_status": new.status,
                  "success": new.success,

@@ -111,6 +111,18 @@ WARM_START_OPTIONS = {"ipopt.warm_start_init_point": "yes",
 # keeps every warm re-solve seen that succeeds and bounds the loss of one that does not.
 WARM_START_MAX_ITER = 100
 
+# IPOPT's initial barrier parameter for a re-solve from an earlier optimum's point alone (no
+# multipliers; the limits' refinement when a back-off moves bounds far or a warm start
+# failed: gaitopt.optimize.driver.resolve_backed_off). From its default 0.1 the barrier term,
+# summed over some thousand path rows, outweighs the objective: the first iterations pull the
+# point back to the slow gait of the central path and the solve retraces the cold one. From
+# 1e-4 it stays near the point it was given. Measured from the same first solves (iterations,
+# the optimum the same to 1e-7 in speed): the 16-link robot's first re-solve (joint 9's
+# envelope 9.6 %, the nodes' 1.3 %) 46 against 100 (1e-3 with multipliers z = mu / s: 118,
+# 1e-5 so: 131); the 8-link refinement's 24 against 42 (1e-3: 35, 1e-5: 20). The first solve
+# from a guess keeps 0.1: 1e-2 took 267 iterations, 1e-3 221, for 16 links.
+RESTART_MU = 1e-4
+
 
 @dataclass(frozen=True)
 class Multipliers:
@@ -461,20 +473,27 @@ class GaitNLP:
     def solve(self, w0: np.ndarray, callback: IterationCallback | None = None,
               normalise_at: np.ndarray | None = None,
               backoff: dict[str, float] | None = None,
-              multipliers: Multipliers | None = None) -> NLPSolution:
+              multipliers: Multipliers | None = None,
+              from_optimum: bool = False) -> NLPSolution:
         """Solve from w0. A weighted objective is normalised by its terms' values at
         ``normalise_at`` (default: w0), so that solves from several starts share one scale.
         ``backoff`` tightens path limits (:meth:`g_bounds`). ``multipliers`` (of an earlier
         solve of this NLP, or of one of its shape): IPOPT starts from them too, with
-        :data:`WARM_START_OPTIONS`; multipliers of another shape are refused (ValueError)."""
+        :data:`WARM_START_OPTIONS`; multipliers of another shape are refused (ValueError).
+        ``from_optimum``: w0 is an earlier optimum of this NLP (other bounds) and no
+        multipliers are given: the barrier starts at :data:`RESTART_MU`."""
         warm = multipliers is not None
+        if warm and from_optimum:
+            raise ValueError("from_optimum is the start from a point alone, without "
+                             "multipliers")
         if warm and (multipliers.lam_g.shape != (self.g.numel(),)
                      or multipliers.lam_x.shape != (self.w.numel(),)):
             raise ValueError(f"multipliers of another NLP: lam_g {multipliers.lam_g.shape}, "
                              f"lam_x {multipliers.lam_x.shape} for n_g = {self.g.numel()}, "
                              f"n_w = {self.w.numel()}")
         t0 = time.perf_counter()
-        solver = self._solver(w0 if normalise_at is None else normalise_at, callback, warm)
+        solver = self._solver(w0 if normalise_at is None else normalise_at, callback, warm,
+                              from_optimum)
         build = self.build_time + time.perf_counter() - t0
         lo, hi = self.bounds()
         lbg, ubg = self.g_bounds(backoff)
@@ -503,12 +522,13 @@ class GaitNLP:
                                     np.asarray(sol["lam_x"]).ravel()))
 
     def _solver(self, w_ref: np.ndarray, callback: IterationCallback | None,
-                warm: bool = False) -> ca.Function:
+                warm: bool = False, from_optimum: bool = False) -> ca.Function:
         """The IPOPT solver, built once per objective scale (a weighted objective's terms at
-        w_ref), callback and start (``warm``: :data:`WARM_START_OPTIONS`), and reused by
-        later solves (e.g. from further starts)."""
+        w_ref), callback and start (``warm``: :data:`WARM_START_OPTIONS`; ``from_optimum``:
+        :data:`RESTART_MU`), and reused by later solves (e.g. from further starts)."""
         weighted = isinstance(self.spec.objective, Weighted)
-        key = (tuple(self.metrics(w_ref).values()) if weighted else (), callback, warm)
+        key = (tuple(self.metrics(w_ref).values()) if weighted else (), callback, warm,
+               from_optimum)
         if key in self._solvers:
             solver, progress = self._solvers[key]
             progress.it = 0
@@ -523,6 +543,8 @@ class GaitNLP:
                 "ipopt.sb": "yes", **(WARM_START_OPTIONS if warm else {})}
         if warm:
             opts["ipopt.max_iter"] = min(sv.max_iter, WARM_START_MAX_ITER)
+        if from_optimum:
+            opts["ipopt.mu_init"] = RESTART_MU
         progress = SolverMonitor(self.w.numel(), self.g.numel(), self.lbg, self.ubg, callback)
         opts["iteration_callback"] = progress
         f = self.objective(w_ref)
