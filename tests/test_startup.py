@@ -311,6 +311,31 @@ def test_the_last_start_backoff_scales_the_whole_gait(first_solve, monkeypatch):
     assert driver.servo_use(nlp, sol.w) <= 1 - whole + 1e-6
 
 
+def test_the_whole_gaits_backoff_is_resolved_from_the_point_alone(first_solve, monkeypatch):
+    """A start 1 % over joint 2's envelope at every rise, before and after each back-off:
+    the first back-off (joint 2's envelope by 1 %, within FAR_BACKOFF) re-solves warm, from
+    the optimum's multipliers; the whole gait's (every servo row by 1 - 1/1.01^3 = 2.9 %,
+    within FAR_BACKOFF too) from the point alone (at nlp.RESTART_MU: see
+    start_within_limits_backed_off), and reaches an optimum within its tightened limits."""
+    from gaitopt.optimize import driver
+
+    nlp, x_rest, first = first_solve
+    run = type("Run", (), {"samples": lambda self: None})()
+    monkeypatch.setattr(driver, "start_within_limits", lambda nlp_, sol, x_rest_, **kw: (
+        sol, startup.Startup(0.3, 20.0, 0.01, False, 7), run))
+    monkeypatch.setattr(driver, "slowest_start", lambda nlp_, sol, x_rest_: (0.01, run))
+    monkeypatch.setattr(startup, "per_joint_ratios", lambda run_, limits: _ratios(
+        nlp, {("envelope", 2): 1.01}))
+    sol, _, _, records = driver.start_within_limits_backed_off(
+        nlp, first, x_rest, (), lambda text: None)
+    whole = 1 - 1 / 1.01 ** startup.WHOLE_GAIT_EXPONENT
+    assert 0.01 < whole < driver.FAR_BACKOFF
+    assert [r["per_joint"] for r in records] == [True, False]
+    assert [r["warm_start"] for r in records] == [True, False]
+    assert all(r["success"] for r in records)
+    assert driver.servo_use(nlp, sol.w) <= 1 - whole + 1e-6
+
+
 def test_a_start_that_failed_before_runs_its_slowest_rise_first(first_solve, monkeypatch):
     """start_within_limits_backed_off with ``slowest_first`` (the refinement took a start's
     excess out): its slowest rise 6 % over joint 2's envelope before the first back-off and

@@ -671,8 +671,16 @@ def start_within_limits_backed_off(nlp: GaitNLP, sol: NLPSolution, x_rest: np.nd
         backoff = start_backoff(nlp, run, sol.backoff, MAX_BACKOFF, per_joint=not last)
         say(f"backing the limits off by the start's excess ({i + 1}/{START_BACKOFFS}"
             + (", every joint" if last else ", the joints it exceeds") + ")")
-        new, record = resolve_backed_off(nlp, sol, backoff,
-                                         warm=warm_start_for(nlp, sol.backoff, backoff))
+        # The whole gait's back-off (the last) from the point alone, at the small barrier
+        # gaitopt.optimize.nlp.RESTART_MU, never warm: it moves every servo row, active or
+        # not, by the same few per cent, and the warm start from the earlier multipliers
+        # converged in some chains of the 16-link robot and stalled at WARM_START_MAX_ITER
+        # in others (73 and 58 iterations; 100 wasted, then 96 from the point at IPOPT's
+        # default barrier, or 56 from RESTART_MU), while from the point alone at RESTART_MU
+        # it took 56 where the warm start stalled and 44 where it converged in 58 (the same
+        # optimum to 4e-14).
+        warm = not last and warm_start_for(nlp, sol.backoff, backoff)
+        new, record = resolve_backed_off(nlp, sol, backoff, warm=warm)
         records.append({"reason": "start from rest", "per_joint": not last,
                         "start_limit_violation_rel": chosen.start_violation_rel, **record})
         if not new.success:
