@@ -580,7 +580,8 @@ def solve_warm(nlp: GaitNLP, w: np.ndarray, multipliers: Multipliers | None,
 # from the point alone (100); its second (joint 9's by 1.7 % more, joint 8's by 0.7 %) 18
 # warm against 94, to a neighbouring optimum 2.3e-4 slower; its last (every servo row by
 # 2.9 % more) 73 warm in one chain and not converged in 100 in another (then 96 from the
-# point alone). The refinement's back-offs between the nodes are ~0.5 %.
+# point alone; that one is now always from the point alone: start_within_limits_backed_off).
+# The refinement's back-offs between the nodes are ~0.5 %.
 FAR_BACKOFF = 0.05
 
 
