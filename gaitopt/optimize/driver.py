@@ -557,15 +557,17 @@ def effective(backoff: dict[str, float], key: str) -> float:
 
 
 def solve_warm(nlp: GaitNLP, w: np.ndarray, multipliers: Multipliers | None,
-               **solve) -> list[NLPSolution]:
+               from_optimum: bool = False, **solve) -> list[NLPSolution]:
     """The NLP solved from ``w`` and IPOPT's ``multipliers`` (a primal-dual warm start), and
     again from ``w`` alone if that fails; from ``w`` alone without multipliers. Every
-    attempt, in order (the last is the answer; their work is all counted)."""
+    attempt, in order (the last is the answer; their work is all counted).
+    ``from_optimum``: ``w`` is an optimum of this NLP under other bounds, so that a start from
+    it alone begins at a small barrier (gaitopt.optimize.nlp.RESTART_MU)."""
     attempts = []
     if multipliers is not None:
         attempts.append(nlp.solve(w, multipliers=multipliers, **solve))
     if not attempts or not attempts[0].success:        # from the primal point
-        attempts.append(nlp.solve(w, **solve))
+        attempts.append(nlp.solve(w, from_optimum=from_optimum, **solve))
     return attempts
 
 
@@ -578,7 +580,8 @@ def solve_warm(nlp: GaitNLP, w: np.ndarray, multipliers: Multipliers | None,
 # from the point alone (100); its second (joint 9's by 1.7 % more, joint 8's by 0.7 %) 18
 # warm against 94, to a neighbouring optimum 2.3e-4 slower; its last (every servo row by
 # 2.9 % more) 73 warm in one chain and not converged in 100 in another (then 96 from the
-# point alone). The refinement's back-offs between the nodes are ~0.5 %.
+# point alone; that one is now always from the point alone: start_within_limits_backed_off).
+# The refinement's back-offs between the nodes are ~0.5 %.
 FAR_BACKOFF = 0.05
 
 
@@ -600,9 +603,11 @@ def resolve_backed_off(nlp: GaitNLP, sol: NLPSolution, backoff: dict[str, float]
     attempt's iterations and time summed).
 
     A warm start keeps to the optimum next to its point, where a start from the point alone
-    (barrier 0.1) may find a neighbouring one (the 16-link robot's second start back-off:
-    2.3e-4 slower warm; :data:`FAR_BACKOFF`)."""
-    attempts = solve_warm(nlp, sol.w, sol.multipliers if warm else None, backoff=backoff)
+    may find a neighbouring one (the 16-link robot's second start back-off: 2.3e-4 slower
+    warm than from the point alone at IPOPT's default barrier 0.1; :data:`FAR_BACKOFF`). The
+    start from the point alone begins at the barrier RESTART_MU (gaitopt.optimize.nlp)."""
+    attempts = solve_warm(nlp, sol.w, sol.multipliers if warm else None, from_optimum=True,
+                          backoff=backoff)
     new = attempts[-1]
     return new, {"backoff": dict(backoff), "return_status": new.status,
                  "success": new.success,
@@ -667,8 +672,16 @@ def start_within_limits_backed_off(nlp: GaitNLP, sol: NLPSolution, x_rest: np.nd
         backoff = start_backoff(nlp, run, sol.backoff, MAX_BACKOFF, per_joint=not last)
         say(f"backing the limits off by the start's excess ({i + 1}/{START_BACKOFFS}"
             + (", every joint" if last else ", the joints it exceeds") + ")")
-        new, record = resolve_backed_off(nlp, sol, backoff,
-                                         warm=warm_start_for(nlp, sol.backoff, backoff))
+        # The whole gait's back-off (the last) from the point alone, at the small barrier
+        # gaitopt.optimize.nlp.RESTART_MU, never warm: it moves every servo row, active or
+        # not, by the same few per cent, and the warm start from the earlier multipliers
+        # converged in some chains of the 16-link robot and stalled at WARM_START_MAX_ITER
+        # in others (73 and 58 iterations; 100 wasted, then 96 from the point at IPOPT's
+        # default barrier, or 56 from RESTART_MU), while from the point alone at RESTART_MU
+        # it took 56 where the warm start stalled and 44 where it converged in 58 (the same
+        # optimum to 4e-14).
+        warm = not last and warm_start_for(nlp, sol.backoff, backoff)
+        new, record = resolve_backed_off(nlp, sol, backoff, warm=warm)
         records.append({"reason": "start from rest", "per_joint": not last,
                         "start_limit_violation_rel": chosen.start_violation_rel, **record})
         if not new.success:
