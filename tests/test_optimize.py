@@ -417,6 +417,16 @@ def test_multipliers_warm_start_a_resolve_of_the_same_nlp():
     assert warm.objective == pytest.approx(cold.objective, rel=1e-4)
     assert warm.objective > sol.objective            # tighter limits: slower (f = -speed)
     assert warm.iterations < cold.iterations
+    # the slacks pushed inside their moved bounds (nlp.MOVED_BOUNDS_OPTIONS): the same
+    # optimum (to 1e-8, IPOPT's tol; measured 5e-12) in fewer iterations (measured: 10
+    # against 11 for the back-off above, 9 against 21 for 1 % of all three servo rows, the
+    # refinement's kind)
+    servo = {"tau_limit": 0.01, "dphi_limit": 0.01, "envelope_limit": 0.01}
+    same = nlp.solve(sol.w, backoff=servo, multipliers=sol.multipliers)
+    moved = nlp.solve(sol.w, backoff=servo, multipliers=sol.multipliers, bounds_moved=True)
+    assert same.success and moved.success
+    assert moved.objective == pytest.approx(same.objective, rel=1e-8)
+    assert moved.iterations < same.iterations
     with pytest.raises(ValueError, match="multipliers of another NLP"):
         nlp.solve(sol.w, multipliers=Multipliers(sol.multipliers.lam_g[:-1],
                                                  sol.multipliers.lam_x))

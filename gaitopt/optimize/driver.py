@@ -594,15 +594,17 @@ def warm_start_for(nlp: GaitNLP, old: dict[str, float], new: dict[str, float]) -
 def resolve_backed_off(nlp: GaitNLP, sol: NLPSolution, backoff: dict[str, float],
                        warm: bool = True) -> tuple[NLPSolution, dict]:
     """``sol`` re-solved under the path limits tightened by ``backoff`` (the NLP is the
-    same, only bounds move): ``warm``, from its point and IPOPT's multipliers, and from its
-    point alone if that fails (``gaitopt.optimize.nlp.WARM_START_MAX_ITER``); from its point
-    alone if not ``warm``. Returns the last attempt and a record of the work (every
+    same, only bounds move): ``warm``, from its point and IPOPT's multipliers (the slacks
+    pushed inside the moved bounds, ``gaitopt.optimize.nlp.MOVED_BOUNDS_OPTIONS``), and from
+    its point alone if that fails (``gaitopt.optimize.nlp.WARM_START_MAX_ITER``); from its
+    point alone if not ``warm``. Returns the last attempt and a record of the work (every
     attempt's iterations and time summed).
 
     A warm start keeps to the optimum next to its point, where a start from the point alone
     (barrier 0.1) may find a neighbouring one (the 16-link robot's second start back-off:
     2.3e-4 slower warm; :data:`FAR_BACKOFF`)."""
-    attempts = solve_warm(nlp, sol.w, sol.multipliers if warm else None, backoff=backoff)
+    attempts = solve_warm(nlp, sol.w, sol.multipliers if warm else None, backoff=backoff,
+                          bounds_moved=backoff != sol.backoff)
     new = attempts[-1]
     return new, {"backoff": dict(backoff), "return_status": new.status,
                  "success": new.success,

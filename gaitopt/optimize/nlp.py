@@ -110,6 +110,20 @@ WARM_START_OPTIONS = {"ipopt.warm_start_init_point": "yes",
 # alone); the 16-link robot's failed after 500 (218 s with the re-solve that followed). 100
 # keeps every warm re-solve seen that succeeds and bounds the loss of one that does not.
 WARM_START_MAX_ITER = 100
+# A warm start whose path bounds moved (a back-off's re-solve: gaitopt.optimize.driver.
+# resolve_backed_off) puts the inequalities' slacks this far inside their new bounds (IPOPT's
+# warm_start_slack_bound_push and _frac; the scaled limits are 1 - b, so 1e-3 of the limit,
+# the verification's constraint tolerance). The rows active at the old limit lie b outside
+# the new one; projected 1e-9 inside it, each slack sits at its bound with a multiplier of
+# order one, and the fraction-to-the-boundary rule cut IPOPT's first steps to ~1e-8 (the
+# 8-link robot's refinement, a 1.2 % back-off: alpha_pr 3e-9, 3e-8, 1.6e-2, ... over its
+# first 10 iterations, 31 in all; 9 with 1e-3, 10 with 1e-4 and 3e-3, to the same optimum
+# within 5e-12). The shipped robot from its optimum, back-offs of 0.2 / 0.5 / 1 / 2 / 5 %:
+# 5 / 7 / 9 / 8 / 9 iterations against 7 / 7 / 21 / 16 / 26, the same optima to 1e-11. The
+# variables' own bounds and the bound multipliers keep WARM_START_OPTIONS' 1e-9: a warm
+# start whose bounds did not move (an earlier optimum of the same NLP) keeps its slacks.
+MOVED_BOUNDS_OPTIONS = {"ipopt.warm_start_slack_bound_push": 1e-3,
+                        "ipopt.warm_start_slack_bound_frac": 1e-3}
 
 
 @dataclass(frozen=True)
@@ -461,12 +475,15 @@ class GaitNLP:
     def solve(self, w0: np.ndarray, callback: IterationCallback | None = None,
               normalise_at: np.ndarray | None = None,
               backoff: dict[str, float] | None = None,
-              multipliers: Multipliers | None = None) -> NLPSolution:
+              multipliers: Multipliers | None = None,
+              bounds_moved: bool = False) -> NLPSolution:
         """Solve from w0. A weighted objective is normalised by its terms' values at
         ``normalise_at`` (default: w0), so that solves from several starts share one scale.
         ``backoff`` tightens path limits (:meth:`g_bounds`). ``multipliers`` (of an earlier
         solve of this NLP, or of one of its shape): IPOPT starts from them too, with
-        :data:`WARM_START_OPTIONS`; multipliers of another shape are refused (ValueError)."""
+        :data:`WARM_START_OPTIONS`, and with :data:`MOVED_BOUNDS_OPTIONS` too if
+        ``bounds_moved`` (the multipliers' solve had other path bounds: a back-off);
+        multipliers of another shape are refused (ValueError)."""
         warm = multipliers is not None
         if warm and (multipliers.lam_g.shape != (self.g.numel(),)
                      or multipliers.lam_x.shape != (self.w.numel(),)):
@@ -474,7 +491,8 @@ class GaitNLP:
                              f"lam_x {multipliers.lam_x.shape} for n_g = {self.g.numel()}, "
                              f"n_w = {self.w.numel()}")
         t0 = time.perf_counter()
-        solver = self._solver(w0 if normalise_at is None else normalise_at, callback, warm)
+        solver = self._solver(w0 if normalise_at is None else normalise_at, callback,
+                              ("moved" if bounds_moved else "same") if warm else None)
         build = self.build_time + time.perf_counter() - t0
         lo, hi = self.bounds()
         lbg, ubg = self.g_bounds(backoff)
@@ -503,10 +521,11 @@ class GaitNLP:
                                     np.asarray(sol["lam_x"]).ravel()))
 
     def _solver(self, w_ref: np.ndarray, callback: IterationCallback | None,
-                warm: bool = False) -> ca.Function:
+                warm: str | None = None) -> ca.Function:
         """The IPOPT solver, built once per objective scale (a weighted objective's terms at
-        w_ref), callback and start (``warm``: :data:`WARM_START_OPTIONS`), and reused by
-        later solves (e.g. from further starts)."""
+        w_ref), callback and start (``warm``: None from the point alone; ``'same'``
+        :data:`WARM_START_OPTIONS`; ``'moved'`` these and :data:`MOVED_BOUNDS_OPTIONS`), and
+        reused by later solves (e.g. from further starts)."""
         weighted = isinstance(self.spec.objective, Weighted)
         key = (tuple(self.metrics(w_ref).values()) if weighted else (), callback, warm)
         if key in self._solvers:
@@ -520,7 +539,8 @@ class GaitNLP:
                 "ipopt.mumps_pivot_order": (METIS if self.tl.size >= METIS_FROM_PARAMETERS
                                             else MUMPS_AUTOMATIC),
                 "ipopt.bound_push": BOUND_PUSH, "ipopt.bound_frac": BOUND_PUSH,
-                "ipopt.sb": "yes", **(WARM_START_OPTIONS if warm else {})}
+                "ipopt.sb": "yes", **(WARM_START_OPTIONS if warm else {}),
+                **(MOVED_BOUNDS_OPTIONS if warm == "moved" else {})}
         if warm:
             opts["ipopt.max_iter"] = min(sv.max_iter, WARM_START_MAX_ITER)
         progress = SolverMonitor(self.w.numel(), self.g.numel(), self.lbg, self.ubg, callback)
