@@ -6,6 +6,7 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -281,6 +282,23 @@ def test_shipped_calibrated_robot_is_the_estimate_with_the_fitted_values_marked(
         na[last] = nb[last]
     a.pop("name"), b.pop("name"), a.pop("description"), b.pop("description")
     assert a == b
+
+
+def test_a_moved_peaks_multipliers_follow_their_rows():
+    """The warm re-solve's constraint multipliers (gaitopt.calibrate.nlp.
+    moved_peak_multipliers): the equalities' as they were; per mode, each row M_j^2 <=
+    M_k*^2 keeps the multiplier of the same sample j, the row of the old peak (new to the
+    re-solve) starts at 0, and the new peak's row (gone) is dropped; a mode whose peak did
+    not move keeps its rows."""
+    from gaitopt.calibrate.nlp import moved_peak_multipliers
+
+    n_eq, n = 3, 5
+    eq = [0.1, 0.2, 0.3]
+    dolphin = {j: 10.0 + j for j in range(n) if j != 1}     # peak at sample 1
+    fish = {j: 20.0 + j for j in range(n) if j != 4}        # peak at sample 4
+    lam = np.array(eq + list(dolphin.values()) + list(fish.values()))
+    out = moved_peak_multipliers(lam, n_eq, n, {"dolphin": 1, "fish": 4}, {"dolphin": 3})
+    assert out.tolist() == eq + [10.0, 0.0, 12.0, 14.0] + list(fish.values())
 
 
 @pytest.mark.slow

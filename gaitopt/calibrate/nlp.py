@@ -14,7 +14,7 @@ import numpy as np
 from .. import interrupt
 from ..metrics import METRICS, NLPWindow
 from ..model.parameters import Layout
-from ..optimize.nlp import SolverMonitor
+from ..optimize.nlp import WARM_START_OPTIONS, SolverMonitor
 from ..spec import Problem
 from ..shooting import (BODY, N_BODY_STATES, ClosedFormCPG, build_interval, interval_grid,
                         orbit_guess, periodicity, require_swimming, start_position)
@@ -38,6 +38,26 @@ def quantity_value(name: str, own_mode: str, per_mode: dict[str, dict[str, objec
     if len(modes) == 2:
         return per_mode[modes[0]][metric] / per_mode[modes[1]][metric]
     return per_mode[modes[0]][metric]
+
+
+def moved_peak_multipliers(lam_g: np.ndarray, n_eq: int, n_samples: int,
+                           before: dict[str, int], after: dict[str, int]) -> np.ndarray:
+    """IPOPT's constraint multipliers ``lam_g`` of a solve with the peak samples ``before``
+    (mode -> k*), laid out for the re-solve with the peaks ``after``: the equalities' first
+    ``n_eq`` as they are, then per mode (in ``before``'s order, the NLP's) the rows
+    M_j^2 - M_k*^2 <= 0 of every sample j != k*. A row of both NLPs keeps its multiplier;
+    the row new to the re-solve (j = the old k*) starts at 0: it is the old tie row turned
+    round (M_k^2 <= M_k'^2 for M_k'^2 <= M_k^2), whose multiplier at the new optimum follows
+    from the objective's slope there, not from the old one's."""
+    out = [lam_g[:n_eq]]
+    at = n_eq
+    for mode, k in before.items():
+        rows = dict(zip((j for j in range(n_samples) if j != k), lam_g[at:at + n_samples - 1]))
+        at += n_samples - 1
+        rows[k] = 0.0
+        k_new = after.get(mode, k)
+        out.append(np.array([rows[j] for j in range(n_samples) if j != k_new]))
+    return np.concatenate(out)
 
 
 # --------------------------------------------------------------------------- one orbit
@@ -176,9 +196,15 @@ class CalibrationNLP:
         free = {m: np.full(self.X[m].numel(), np.inf) for m in cal.modes}
         lbx = self.wl.pack({"u": np.zeros(len(pars)), **{m: -v for m, v in free.items()}})
         ubx = self.wl.pack({"u": np.ones(len(pars)), **free})
+        # a re-solve (the peak moved) starts from the last solution's multipliers too, the
+        # barrier at 100 tol (the optimiser's warm start at its tol of 1e-8 starts at 1e-6):
+        # the shipped fit's 4 re-solves took 10 + 10 + 8 + 4 iterations instead of 17 + 17 +
+        # 18 + 15 (about 0.2 CPU s each: the Hessian in CasADi's virtual machine), to the
+        # same fit to 1e-14; from the point alone if that fails
+        warm = {**WARM_START_OPTIONS, "ipopt.mu_init": 100 * sv.tol}
         t_solve, iterations, solves = 0.0, 0, 0
         monitor = SolverMonitor()
-        wk, f_prev = w0, math.inf
+        wk, f_prev, duals = w0, math.inf, {}
         while True:
             solves += 1
             qs = self.quantities(peak_index)
@@ -194,15 +220,20 @@ class CalibrationNLP:
             n_in = g.numel() - self.g_eq.numel()
             lbg = np.concatenate([np.zeros(self.g_eq.numel()), np.full(n_in, -np.inf)])
             ubg = np.zeros(g.numel())
-            solver = ca.nlpsol("calibrate", "ipopt", {"x": w, "f": f, "g": g},
-                               {**opts, "iteration_callback": monitor})
+            problem = {"x": w, "f": f, "g": g}
             say(f"solving (solve {solves})")
-            t1 = time.perf_counter()
-            with interrupt.deferred():           # the monitor stops IPOPT on a signal
-                sol = solver(x0=wk, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
-            t_solve += time.perf_counter() - t1
-            stats = solver.stats()
-            iterations += int(stats.get("iter_count", 0))
+            for start in ([duals, {}] if duals else [{}]):
+                solver = ca.nlpsol("calibrate", "ipopt", problem,
+                                   {**opts, **(warm if start else {}),
+                                    "iteration_callback": monitor})
+                t1 = time.perf_counter()
+                with interrupt.deferred():       # the monitor stops IPOPT on a signal
+                    sol = solver(x0=wk, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, **start)
+                t_solve += time.perf_counter() - t1
+                stats = solver.stats()
+                iterations += int(stats.get("iter_count", 0))
+                if stats.get("success"):
+                    break
             wk = np.asarray(sol["x"]).ravel()
             moved = {m: k2 for m, k2 in peaks_at(wk).items() if k2 != peak_index[m]}
             Mv = moments_at(wk)
@@ -222,6 +253,11 @@ class CalibrationNLP:
                     or not stats.get("success")):
                 break
             f_prev = f_now
+            after = {**peak_index, **change}
+            duals = {"lam_g0": moved_peak_multipliers(np.asarray(sol["lam_g"]).ravel(),
+                                                      self.g_eq.numel(), n_s, peak_index,
+                                                      after),
+                     "lam_x0": np.asarray(sol["lam_x"]).ravel()}
             peak_index.update(change)
         W = self.wl.unpack(wk)
         u = W["u"]
