@@ -366,17 +366,21 @@ def l_phases(states: np.ndarray, n_joints: int) -> np.ndarray:
 def settle(model: SwimmerModel, p: np.ndarray, x0: np.ndarray, rule: SettleRule,
            samples_per_cycle: int = 64, joint_names: tuple[str, ...] = (),
            rtol: float = 1e-8, simulator: Simulator | None = None,
-           refuse: Callable[[np.ndarray], bool] | None = None) -> Settled:
+           refuse: Callable[[np.ndarray, int], bool] | None = None) -> Settled:
     """Simulate from ``x0`` (CVODES, the CPG's ODE) until steady (:class:`SettleRule`: the
     cycle-mean speed steady and the creep left, :func:`creep_bound` of the cycle-to-cycle
     distances, below ``rule.remainder``) or a cap is reached; the run is continued a cycle at
     a time.
 
-    ``refuse``: a test of each newly simulated block of samples (the first ``min_cycles``
-    cycles, then each further cycle; its states, shape (n_states, n)) that ends the run
-    there when it returns True: a run whose verdict is already known (the start-up's refusal
-    of a rate whose start exceeds the limits, gaitopt.optimize.startup.start_run) is not
-    simulated to its steady end (its samples end at the refused block)."""
+    ``refuse``: a test of each newly simulated block of samples (within the first
+    ``min_cycles`` cycles every cycle or so, as the simulator's chunks end, then each
+    further cycle; its states, shape (n_states, n), and the index of its first sample in
+    the run) that ends the run there when it returns True: a run whose verdict is already known (the start-up's refusal of a rate whose
+    start exceeds the limits, gaitopt.optimize.startup.start_run) is not simulated to its
+    steady end (its samples end at the refused block, possibly inside the first
+    ``min_cycles``: the bisection's refused rates exceed their limits mid-rise, 1-3 cycles
+    in). The blocks tested cover every sample; a run not refused is simulated in the same
+    chunks as without ``refuse``, the same to the bit."""
     nu = float(model.layout.unpack(p)["frequency"][0])
     if nu <= 0:
         raise ValueError("the gait rests (frequency 0): nothing to settle")
@@ -387,7 +391,25 @@ def settle(model: SwimmerModel, p: np.ndarray, x0: np.ndarray, rule: SettleRule,
     nj = model.topology.n_joints
     dt = 1.0 / (nu * spc)
     cycles = min(rule.min_cycles, cap)
-    first = sim.run(x0, p, dt, cycles * spc)
+    tested = 0                      # the first block's samples tested by refuse up to here
+
+    def refused_so_far(so_far: np.ndarray) -> bool:
+        nonlocal tested
+        if so_far.shape[1] - 1 - tested < spc:           # about a cycle at a time
+            return False
+        block, start, tested = so_far[:-2, tested:], tested, so_far.shape[1] - 1
+        return refuse(block, start)
+
+    first = sim.run(x0, p, dt, cycles * spc, until=refused_so_far if refuse else None)
+    if first.shape[1] < cycles * spc + 1:       # refused within the first block: not
+        whole = (first.shape[1] - 1) // spc     # steady (its rule tests from min_cycles on)
+        blocks = [first[:-2, c * spc:(c + 1) * spc + 1] for c in range(whole)]
+        d = np.array([cycle_distance(a, b, nj, rule) for a, b in zip(blocks[:-1], blocks[1:])])
+        return Settled(trajectory=first, dt=dt, model=model, parameters=p,
+                       samples_per_cycle=samples_per_cycle, joint_names=tuple(joint_names),
+                       cycle_speeds=cycle_speeds(first[_X], first[_Z], spc, nu), steady=False,
+                       cycles=whole, distances=d, creep=creep_bound(d, rule.cycles,
+                                                                    rule.max_cycles))
     # every whole cycle's samples (n_states + 2, spc + 1), the first block split
     per_cycle = [first[:, c * spc:(c + 1) * spc + 1] for c in range(cycles)]
     distances = [cycle_distance(a[:-2], b[:-2], nj, rule)
@@ -403,7 +425,7 @@ def settle(model: SwimmerModel, p: np.ndarray, x0: np.ndarray, rule: SettleRule,
                 and creep_bound(np.array(distances), rule.cycles, rule.max_cycles)
                 < rule.remainder)
 
-    refused = refuse is not None and refuse(first[:-2])
+    refused = refuse is not None and refuse(first[:-2, tested:], tested)
     while not refused and not steady() and cycles < cap:
         last = per_cycle[-1]
         nxt = sim.run(last[:-2, -1], p, dt, spc)
@@ -411,7 +433,7 @@ def settle(model: SwimmerModel, p: np.ndarray, x0: np.ndarray, rule: SettleRule,
         per_cycle.append(nxt)
         distances.append(cycle_distance(last[:-2], nxt[:-2], nj, rule))
         cycles += 1
-        refused = refuse is not None and refuse(nxt[:-2])
+        refused = refuse is not None and refuse(nxt[:-2], (cycles - 1) * spc)
     traj = np.hstack([per_cycle[0]] + [b[:, 1:] for b in per_cycle[1:]])
     d = np.array(distances)
     return Settled(trajectory=traj, dt=dt, model=model, parameters=p,

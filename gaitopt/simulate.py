@@ -223,12 +223,19 @@ class Simulator:
         return self._cache[key]
 
     def run(self, x0: np.ndarray, p: np.ndarray, dt: float, n_samples: int,
-            chunk: int = 256, progress: ProgressCallback | None = None) -> np.ndarray:
+            chunk: int = 256, progress: ProgressCallback | None = None,
+            until: Callable[[np.ndarray], bool] | None = None) -> np.ndarray:
         """States (and the two energy integrals) at t = 0, dt, ..., n_samples * dt.
+
+        ``until``: called after each chunk with the samples so far (shape (n_states + 2,
+        m + 1)); True ends the run there, its later chunks not simulated (the samples
+        returned are those so far). The chunks are the same either way, so a run that goes
+        on is the run without ``until``, to the bit.
 
         Returns
         -------
-        ndarray, shape (n_states + 2, n_samples + 1)
+        ndarray, shape (n_states + 2, n_samples + 1), or (n_states + 2, m + 1) if ``until``
+        ended it after m samples
         """
         out = np.zeros((self.model.n_states + 2, n_samples + 1))
         out[:-2, 0] = x0
@@ -258,6 +265,8 @@ class Simulator:
             done += m
             if progress is not None:
                 progress(done * dt, n_samples * dt)
+            if until is not None and done < n_samples and until(out[:, :done + 1]):
+                return out[:, :done + 1]
         return out
 
 

@@ -451,11 +451,12 @@ def test_the_coarse_pass_refuses_exactly_what_the_fine_grid_refuses(reference_st
 
 
 def test_a_refused_run_stops_at_its_first_refused_block(reference_start, monkeypatch):
-    """settle's ``refuse`` ends a run at the first block it refuses (the first
-    ``settle_cycles`` cycles, then one cycle each), its samples the start of the full run's
-    to the bit; start_run with ``exact`` False refuses so: a start whose coarse peak torque
-    (mid-rise, in the first block) exceeds the limit (box model, the joint speed out of
-    reach) stops after the first block, refused, fewer cycles than the full run; with the
+    """settle's ``refuse`` ends a run at the first block it refuses (within the first
+    ``settle_cycles`` cycles about a cycle at a time, as the simulator's chunks end, then
+    one cycle each), its samples the start of the full run's to the bit, the blocks
+    covering every sample; start_run with ``exact`` False refuses so: a start whose coarse
+    peak torque (mid-rise) exceeds the limit (box model, the joint speed out of reach)
+    stops at the block that holds it, inside the first ``settle_cycles``, refused; with the
     limits out of reach it is the full run."""
     from gaitopt import fromrest
 
@@ -468,22 +469,31 @@ def test_a_refused_run_stops_at_its_first_refused_block(reference_start, monkeyp
     rule = startup.settle_rule(nlp.spec.verification)
     blocks = []
 
-    def third_block(states: np.ndarray) -> bool:
-        blocks.append(states.shape[1])
-        return len(blocks) == 3
+    def two_cycles_on(states: np.ndarray, start: int) -> bool:
+        blocks.append((start, states.shape[1]))
+        return start + states.shape[1] == (first + 2) * spc + 1
 
     cut = fromrest.settle(nlp.model, nlp.p_ref, x0, rule, samples_per_cycle=spc,
-                          rtol=nlp.spec.verification.rtol, refuse=third_block)
-    assert blocks == [first * spc + 1, spc + 1, spc + 1] and cut.cycles == first + 2
+                          rtol=nlp.spec.verification.rtol, refuse=two_cycles_on)
     n = cut.trajectory.shape[1]
-    assert n == (first + 2) * spc + 1
+    assert n == (first + 2) * spc + 1 and cut.cycles == first + 2
+    # each block starts on the last one's last sample; within the first cycles about a cycle
+    assert [start for start, _ in blocks] == [0] + [a + m - 1 for a, m in blocks[:-1]]
+    assert all(m - 1 >= spc for _, m in blocks[:-3]) and len(blocks) > 3
+    assert blocks[-2:] == [(first * spc, spc + 1), ((first + 1) * spc, spc + 1)]
     np.testing.assert_array_equal(cut.trajectory, full.trajectory[:, :n])
     peak = float(np.max(np.abs(full.outputs["tau"][:, : first * spc + 1:stride])))
+    at = int(np.argmax(np.max(np.abs(full.outputs["tau"][:, : first * spc + 1:stride]),
+                              axis=0))) * stride
     monkeypatch.setattr(nlp, "limits", replace(nlp.limits, torque=peak / (1 + 2 * tol),
                                                joint_speed=1e9, model="box"))
     v, run = startup.start_run(nlp, nlp.p_ref, x_rest, exact=False)
-    assert v > tol and run.cycles == first < full.cycles
-    np.testing.assert_array_equal(run.trajectory, full.trajectory[:, :first * spc + 1])
+    m = run.trajectory.shape[1]
+    # (at the latest in the block after the one that holds the peak: a block is a cycle
+    # and at most one of the simulator's chunks of 256 samples more)
+    assert v > tol and m <= at + 2 * spc + 256 and run.cycles == (m - 1) // spc < first
+    np.testing.assert_array_equal(run.trajectory, full.trajectory[:, :m])
     monkeypatch.setattr(nlp, "limits", replace(nlp.limits, torque=10 * peak))
     v, run = startup.start_run(nlp, nlp.p_ref, x_rest, exact=False)
     assert v <= tol and run.cycles == full.cycles
+    np.testing.assert_array_equal(run.trajectory, full.trajectory)

@@ -124,15 +124,19 @@ def start_run(nlp: GaitNLP, p: np.ndarray, x_rest: np.ndarray,
 
 
 def refused_block(nlp: GaitNLP, p: np.ndarray, stride: int):
-    """The coarse pass's test of a block of a run's states (shape (n_states, n)): its every
-    ``stride``-th sample's limits (:func:`start_excess`) over the verification's
-    ``constraint`` tolerance. Those samples are samples of the run's fine grid, so a block
-    it refuses, the fine check refuses."""
+    """The coarse pass's test of a block of a run's states (shape (n_states, n), its first
+    sample the run's sample ``first``): the limits (:func:`start_excess`) at its samples of
+    the run's coarse grid (every ``stride``-th sample of the run, those :func:`start_run`
+    evaluates after the run) over the verification's ``constraint`` tolerance. Those
+    samples are samples of the run's fine grid, so a block it refuses, the fine check
+    refuses."""
     tol, limits = nlp.spec.verification.constraint, nlp.limits
     nu = float(nlp.model.layout.unpack(p)["frequency"][0])
 
-    def refuse(states: np.ndarray) -> bool:
-        coarse = states[:, ::stride]
+    def refuse(states: np.ndarray, first: int) -> bool:
+        coarse = states[:, -first % stride::stride]
+        if coarse.shape[1] == 0:                # a block between two coarse samples
+            return False
         n = coarse.shape[1]
         samples = Samples(time=np.arange(n, dtype=float), outputs=evaluate_outputs(
             nlp.model, coarse, p), work=np.zeros(n), frequency=nu)
