@@ -375,12 +375,13 @@ def settle(model: SwimmerModel, p: np.ndarray, x0: np.ndarray, rule: SettleRule,
     ``refuse``: a test of each newly simulated block of samples (within the first
     ``min_cycles`` cycles every cycle or so, as the simulator's chunks end, then each
     further cycle; its states, shape (n_states, n), and the index of its first sample in
-    the run) that ends the run there when it returns True: a run whose verdict is already known (the start-up's refusal of a rate whose
-    start exceeds the limits, gaitopt.optimize.startup.start_run) is not simulated to its
-    steady end (its samples end at the refused block, possibly inside the first
-    ``min_cycles``: the bisection's refused rates exceed their limits mid-rise, 1-3 cycles
-    in). The blocks tested cover every sample; a run not refused is simulated in the same
-    chunks as without ``refuse``, the same to the bit."""
+    the run) that ends the run there when it returns True: a run whose verdict is already
+    known (the start-up's refusal of a rate whose start exceeds the limits,
+    gaitopt.optimize.startup.start_run) is not simulated to its steady end (its samples
+    end at the refused block, possibly inside the first ``min_cycles``: the bisection's
+    refused rates exceed their limits mid-rise, 1-7 cycles in). The blocks tested cover
+    every sample; a run not refused is simulated in the same chunks as without ``refuse``,
+    the same to the bit."""
     nu = float(model.layout.unpack(p)["frequency"][0])
     if nu <= 0:
         raise ValueError("the gait rests (frequency 0): nothing to settle")
@@ -404,7 +405,8 @@ def settle(model: SwimmerModel, p: np.ndarray, x0: np.ndarray, rule: SettleRule,
     if first.shape[1] < cycles * spc + 1:       # refused within the first block: not
         whole = (first.shape[1] - 1) // spc     # steady (its rule tests from min_cycles on)
         blocks = [first[:-2, c * spc:(c + 1) * spc + 1] for c in range(whole)]
-        d = np.array([cycle_distance(a, b, nj, rule) for a, b in zip(blocks[:-1], blocks[1:])])
+        d = np.array([cycle_distance(a, b, nj, rule)
+                      for a, b in zip(blocks[:-1], blocks[1:])])
         return Settled(trajectory=first, dt=dt, model=model, parameters=p,
                        samples_per_cycle=samples_per_cycle, joint_names=tuple(joint_names),
                        cycle_speeds=cycle_speeds(first[_X], first[_Z], spc, nu), steady=False,
