@@ -36,6 +36,7 @@ import pytest
 import yaml
 
 import gaitopt
+from gaitopt.codegen.cache import cache_dir
 from gaitopt.interrupt import descendants
 
 from .conftest import PROBLEMS
@@ -54,6 +55,7 @@ EXIT_WITHIN = 2.0     # s from the signal to the process's exit (the requirement
 CHILD_GRACE = 1.0     # s after the exit for a child to be gone (the tracker reads EOF)
 MANIFEST = ".gaitopt-result.json"
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
+POLL = 0.02           # s between two looks at a running child (its children, its scratch)
 
 
 # --------------------------------------------------------------------------- processes
@@ -79,6 +81,15 @@ def survivors(children: set[int]) -> list[int]:
     while any(alive(c) for c in children) and time.monotonic() < deadline:
         time.sleep(0.05)
     return sorted(c for c in children if alive(c))
+
+
+def compiled_entries() -> set[str]:
+    """The names in the compile cache the children use (they inherit this environment's
+    ``GAITOPT_CACHE``): a run that adds one has compiled."""
+    try:
+        return {p.name for p in cache_dir().iterdir()}
+    except OSError:
+        return set()
 
 
 def snapshot(folder: Path) -> dict[str, str]:
@@ -135,7 +146,7 @@ def run(argv: list[str], cwd: Path, signum: int | None = None,
             sent = time.monotonic()
         if sent is not None and time.monotonic() - sent > 30:
             proc.kill()
-        time.sleep(0.01)
+        time.sleep(POLL)
     ended = time.monotonic()
     for r in readers:
         r.join()
@@ -180,23 +191,21 @@ class Lane:
     def out(self) -> list[str]:
         return [*self.argv, "--out", "out"]
 
-    def warm(self) -> None:
-        """A first run, which may compile for this shape (a cold cache): timed, it would put
-        most random moments after a warm try has already finished. One lane's does for all
-        (they share the compile cache)."""
-        warm = run(self.out(), self.folder)
-        assert warm.code in (0, 1), warm.stderr            # (optimize: 1 = not verified)
-
-    def prepare(self) -> None:
-        """The earlier result, and the job's running time from a warm run (after
-        :meth:`warm` of one lane)."""
+    def prepare(self) -> bool:
+        """The earlier result, and the job's running time; whether that run compiled (the
+        compile cache gained an entry while it ran, a cold cache's first run for this shape,
+        or another test's compile beside it). A compiling run's time is no warm run's: it
+        would put most random moments after a warm try has already finished, so the caller
+        prepares again. (One lane's first run warms the cache for all: they share it.)"""
+        before = compiled_entries()
         start = time.monotonic()
         first = run(self.out(), self.folder)
         self.duration = time.monotonic() - start
-        assert first.code in (0, 1), first.stderr
+        assert first.code in (0, 1), first.stderr            # (optimize: 1 = not verified)
         self.baseline_code = first.code
         self.earlier = snapshot(self.folder / "out")
         self.entries = {p.name for p in self.folder.iterdir()}
+        return compiled_entries() != before
 
     def attempt(self, i: int, signum: int, when: float, on_write: bool) -> None:
         res = run(self.out(), self.folder, signum, when,
@@ -245,8 +254,9 @@ def test_interrupts_at_random_moments_are_clean(job, tmp_path):
         lanes.append(Lane(folder, argv + (["--no-animation"] if job == "optimize" and k
                                           else [])))
     rng = random.Random(f"{SEED}-{job}")
-    lanes[0].warm()
-    threads = [threading.Thread(target=lane.prepare) for lane in lanes]
+    if lanes[0].prepare():          # it compiled: again, warm (a warm cache: one run saved)
+        lanes[0].prepare()
+    threads = [threading.Thread(target=lane.prepare) for lane in lanes[1:]]
     for t in threads:
         t.start()
     for t in threads:

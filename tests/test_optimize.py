@@ -207,12 +207,16 @@ def test_the_driver_refuses_a_study_it_would_ignore(section, monkeypatch):
 def test_closed_form_and_integrated_cpg_transcriptions_agree():
     """Two transcriptions of the same periodic problem: the CPG's closed-form limit cycle
     against its ODE integrated at the nodes. Same RK4 grid, so the optima agree to the
-    solver tolerance plus RK4's error on the oscillators' phases (~1e-6 at h = T/40).
+    solver tolerance plus RK4's error on the oscillators' phases (~1e-5 at h = T/20).
     NLP against NLP: no refinement (a re-solve of each under limits backed off by its own
     violations between the nodes would compare two back-offs, and doubled the integrated
-    transcription's uncompiled solve: 30 s of CPU against 15 s); measured agreement 4e-12."""
+    transcription's uncompiled solve: 30 s of CPU against 15 s); measured agreement 1e-15.
+    20 intervals, not the shipped 40: the agreement is of two transcriptions on one grid,
+    whatever its size (4e-12 at 40), and the integrated one's uncompiled solve costs in
+    proportion (11 s of CPU against 24 s at 40, load 8); the closed form's phases 5 % off still
+    fail it (speeds 4e-2 apart)."""
     # the wave's shape fixed: with free lags the NLP has several local optima within 0.1 %
-    opt = {"transcription": {"intervals": 40, "substeps": 1},
+    opt = {"transcription": {"intervals": 20, "substeps": 1},
            "variables": {"phase_lags": {"fixed": True}, "fin_phase": {"fixed": True}},
            "verification": {"settle_cycles": 0, "max_refinements": 0}}
     a = run(make_problem("max_speed.yaml", optimize={**opt, "transcription": {
