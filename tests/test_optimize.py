@@ -42,13 +42,17 @@ def _bisect_frequency(torque_limit: float, lo: float, hi: float) -> tuple[float,
         w = res.window(3)
         return float(np.max(np.abs(res.outputs["tau"][:, w]))), res.average_speed(3)["forward"]
 
-    for _ in range(14):
+    # 11 halvings of [1, 3] Hz leave 1e-3 Hz, a twentieth of the test's 1 % of ~2 Hz (14
+    # did: three more 40-cycle simulations for digits the comparison cannot see)
+    speed = None
+    for _ in range(11):
         mid = 0.5 * (lo + hi)
-        if settled(mid)[0] <= torque_limit:
-            lo = mid
+        peak, mid_speed = settled(mid)
+        if peak <= torque_limit:
+            lo, speed = mid, mid_speed
         else:
             hi = mid
-    return lo, settled(lo)[1]
+    return lo, settled(lo)[1] if speed is None else speed
 
 
 @pytest.mark.slow

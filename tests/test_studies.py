@@ -491,12 +491,16 @@ def test_optimisation_sweep_interrupted_and_resumed(tmp_path):
     """6 optimisations (3 along the warm-started first axis x 2): SIGINT once 2 cases are
     stored, then --resume: the table equals an uninterrupted run's, and the resumed run
     computed exactly the cases that were not stored (counted by the run token each record
-    carries)."""
+    carries).
+
+    The uninterrupted run runs in this process, one case after another (``--jobs 1``): a
+    case is the same computation whichever process runs it (the module docstring), so its
+    table must equal the pool's to the last digit all the same, and it spares a process
+    and its two pool workers (~4 s of CPU of the test's ~30)."""
     path = _optimization_sweep(tmp_path)
     env = {**os.environ, "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg"}
     whole = tmp_path / "whole"
-    subprocess.run([sys.executable, "-m", "gaitopt.cli", "sweep", str(path), "--quiet",
-                    "--jobs", "2", "--out", str(whole)], env=env, check=True, cwd=tmp_path)
+    assert main(["sweep", str(path), "--quiet", "--jobs", "1", "--out", str(whole)]) == 0
     out = tmp_path / "out"
     cases = partial_path(out) / "cases"
     proc = subprocess.Popen([sys.executable, "-m", "gaitopt.cli", "sweep", str(path),
