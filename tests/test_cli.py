@@ -51,14 +51,20 @@ def test_failed_integration_exits_1_and_writes_nothing(tmp_path, capsys, monkeyp
 
 def test_rerun_replaces_the_previous_result(tmp_path):
     """gaitopt's own earlier result is replaced whole (a file of it changed since included);
-    a file someone added to it is not gaitopt's to delete (tests/test_output.py)."""
+    a file someone added to it is not gaitopt's to delete (tests/test_output.py). (The Fig. 5
+    problem cut to 1 s: what a rerun replaces does not depend on how long it simulated;
+    the shipped problem's full run is test_shipped_problem_simulates'.)"""
     out = tmp_path / "out"
-    problem = PROBLEMS / "paper_fig5.yaml"
+    raw = yaml.safe_load((PROBLEMS / "paper_fig5.yaml").read_text())
+    raw["robot"] = str(PROBLEMS / raw["robot"])
+    raw["simulation"].update(duration=1.0, average_cycles=1)
+    problem = tmp_path / "short.yaml"
+    problem.write_text(yaml.safe_dump(raw))
     assert main(["simulate", str(problem), "--out", str(out), "--quiet"]) == 0
     (out / "summary.json").write_text("{}")
     assert main(["simulate", str(problem), "--out", str(out), "--quiet"]) == 0
     assert json.loads((out / "summary.json").read_text())["average_speed"]["forward"] > 0
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "short.yaml"]
 
 
 @pytest.mark.parametrize("force_terminal", [False, True], ids=["piped", "terminal"])
