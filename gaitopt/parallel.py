@@ -693,8 +693,9 @@ def connect(address: str):
 
 def _probe(address: str) -> None:
     """A plain TCP connection to a ``tcp://HOST:PORT`` scheduler first: a refused or
-    unroutable address fails at once (Dask's client retries until its timeout)."""
-    scheme, _, rest = address.partition("://")
+    unroutable address fails at once (Dask's client retries until its timeout). An address
+    without a scheme is Dask's tcp (``HOST:PORT``)."""
+    scheme, _, rest = address.partition("://") if "://" in address else ("tcp", "", address)
     if scheme != "tcp" or not rest:
         return                           # other schemes (tls, ucx, inproc): Dask's checks
     host, _, port = rest.rpartition(":")

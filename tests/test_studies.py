@@ -384,6 +384,18 @@ def test_study_flags_on_one_optimisation_and_an_unreachable_scheduler_exit_2(tmp
     assert not (tmp_path / "s").exists() and not partial_path(tmp_path / "s").exists()
 
 
+@pytest.mark.parametrize("address, words", [
+    ("nonsense", "expected tcp://HOST:PORT"),              # no port (it was Dask's 5 s wait)
+    ("tcp://127.0.0.1:x", "expected tcp://HOST:PORT"),
+    ("127.0.0.1:9", "cannot reach a Dask scheduler"),      # no scheme: Dask's tcp, probed
+])
+def test_a_malformed_or_schemeless_scheduler_address_fails_at_once(address, words):
+    start = time.perf_counter()
+    with pytest.raises(parallel.SchedulerError, match=words):
+        parallel.connect(address)
+    assert time.perf_counter() - start < 2        # refused or malformed: no client's retries
+
+
 def test_a_sweep_refuses_a_study_in_its_optimize_section(tmp_path, capsys):
     raw = _optimize_raw(starts={"sample": "sobol", "count": 2, "over": ["gait.frequency"]})
     raw["sweep"] = {"optimize.limits.joint_angle": [0.9, 1.0]}
