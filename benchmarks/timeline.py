@@ -21,6 +21,7 @@ the round trips between cases and the tail.
 from __future__ import annotations
 
 import argparse
+import functools
 import math
 import os
 import resource
@@ -40,16 +41,19 @@ if __name__ != "__mp_main__":
     from gaitopt.sweep import load_sweep, simulator_for  # noqa: E402
 
 
+def _timed(function, argument):
+    c0 = time.process_time()
+    record = function(argument)
+    c1 = time.process_time()
+    return {**record, "cpu_time": c1 - c0, "worker_cpu": c1}
+
+
 def cpu_timed(function):
     """``function`` with the CPU time its call took in the worker added to its record, and
-    the worker process's CPU time so far (its start and its Dask chores included)."""
-    def timed(argument):
-        c0 = time.process_time()
-        record = function(argument)
-        c1 = time.process_time()
-        return {**record, "cpu_time": c1 - c0, "worker_cpu": c1}
-    timed.__name__ = timed.__qualname__ = f"cpu_timed_{function.__name__}"
-    return timed
+    the worker process's CPU time so far (its start and its Dask chores included). A
+    partial of a module-level function: the process pool pickles tasks by reference (a
+    nested function failed there, "attribute lookup ... on __main__ failed")."""
+    return functools.partial(_timed, function)
 
 
 def own_cpu() -> float:

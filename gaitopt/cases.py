@@ -25,16 +25,10 @@ from .optimize.driver import run as optimize_run
 from .optimize.nlp import Multipliers
 from .optimize.warm_start import SavedSolution, WarmStart
 from .parallel import Record
-from .spec import RobotCache, problem_from_dict
+from .spec import problem_from_dict
 from .shooting import N_BODY_STATES
-from .sweep import CASE_STEADY, CASE_WHOLE, run_case
+from .sweep import CASE_STEADY, CASE_WHOLE, ROBOTS, run_case
 
-# The robots this worker process has read, shared by its cases: a study's cases name one robot
-# file, and reading it (YAML) again took 60 ms of each ~0.5 s optimisation case of the 200-case
-# sweep in tests/test_studies.py. Files are known by their status as well as their path, so a
-# robot edited between two runs on a long-lived worker (an existing Dask cluster's) is read
-# again.
-ROBOTS = RobotCache(watch_files=True, max_robots=16)
 
 
 def optimize_case(argument: dict[str, Any]) -> Record:

@@ -159,6 +159,8 @@ def handled(final: bool = False, notice: str | None = None,
     hook, _previous_unraisable = sys.unraisablehook, sys.unraisablehook
     sys.unraisablehook = _unraisable
     saved = (_state.received, _state.depth, _state.complete, _state.notice, _state.deadline)
+    filters = warnings.catch_warnings()   # the handler's ResourceWarning filter, undone after
+    filters.__enter__()
     _state.received, _state.depth, _state.complete = None, 0, False
     _state.notice, _state.deadline, _state.lost = notice, deadline, False
     try:
@@ -173,6 +175,7 @@ def handled(final: bool = False, notice: str | None = None,
                 signal.signal(s, h)
             (_state.received, _state.depth, _state.complete, _state.notice,
              _state.deadline) = saved
+            filters.__exit__(None, None, None)
 
 
 def received() -> int | None:

@@ -28,7 +28,7 @@ import numpy as np
 
 from . import __version__, interrupt
 from .metrics import Samples, evaluate, peak_servo_usage, stride_figures
-from .spec import Problem, problem_from_dict
+from .spec import Problem, RobotCache, problem_from_dict
 from .spec.sweep import Case, Sweep
 from .spec.sweep import read_sweep as load_sweep, sweep_from_dict  # noqa: F401  (old path)
 
@@ -146,6 +146,14 @@ def _failed(index: int, error: str, wall_time: float = 0.0, worker: int = 0) -> 
                       {m.name: math.nan for m in METRICS}, None, wall_time, worker)
 
 
+# The robots this worker process has read, shared by its cases, simulations (run_case) and
+# optimisations (gaitopt.cases) alike: a sweep's or a study's cases name one robot file, and
+# reading it (YAML) again took 60 ms of each ~0.5 s optimisation case of the 200-case sweep in
+# tests/test_studies.py. Files are known by their status as well as their path, so a robot
+# edited between two runs on a long-lived worker (an existing Dask cluster's) is read again.
+ROBOTS = RobotCache(watch_files=True, max_robots=16)
+
+
 def run_case(index: int, raw: dict[str, Any], where: str, base_dir: str,
              keep_trajectory: bool = False) -> CaseResult:
     """Simulate one case (in a worker process); never raises for a failure of the case.
@@ -156,7 +164,7 @@ def run_case(index: int, raw: dict[str, Any], where: str, base_dir: str,
 
     start = time.perf_counter()
     try:
-        problem = problem_from_dict(raw, where, Path(base_dir))
+        problem = problem_from_dict(raw, where, Path(base_dir), ROBOTS)
         result = simulate(problem, simulator=simulator_for(problem))
         metrics = case_metrics(problem, result)
     except Exception as exc:        # the case failed: record it, the sweep goes on

@@ -379,3 +379,19 @@ def test_a_signal_inside_a_weakref_callback_still_interrupts_in_one_line(signum)
                           capture_output=True, text=True, timeout=60)
     assert proc.stdout.strip() == f"interrupted {int(signum)}", proc.stdout + proc.stderr
     assert proc.stderr == ""
+
+
+def test_a_library_callers_warning_filters_are_restored_after_a_signal():
+    """The handler ignores ResourceWarnings from the signal on (a file freed while the
+    Interrupted unwinds would print one before the job's line); a caller that keeps its
+    process (``final=False``: a notebook, a program calling gaitopt) gets its filters back."""
+    import warnings
+
+    from gaitopt import interrupt
+
+    before = list(warnings.filters)
+    with pytest.raises(interrupt.Interrupted):
+        with interrupt.handled(final=False):
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(1.0)                       # the handler raises here
+    assert list(warnings.filters) == before

@@ -324,6 +324,9 @@ class GaitNLP:
         self.g_names = names
         self.g_joints = np.array(joints)         # a path row's joint; -1: not a path row
         self._solvers: dict[tuple, tuple[ca.Function, SolverMonitor]] = {}
+        # the objective and its derivatives' Functions per objective scale, shared by the
+        # solvers of every start option set (cold, warm, moved bounds, from an optimum)
+        self._objectives: dict[tuple, tuple[ca.MX, dict]] = {}
         # on the first need, or those of another NLP of the same pieces in this process
         self._interval_derivatives: tuple[ca.Function, ca.Function] | None = None
         self.build_time = time.perf_counter() - t0
@@ -546,8 +549,8 @@ class GaitNLP:
         ``from_optimum``: :data:`RESTART_MU`), and reused by later solves (e.g. from further
         starts)."""
         weighted = isinstance(self.spec.objective, Weighted)
-        key = (tuple(self.metrics(w_ref).values()) if weighted else (), callback, warm,
-               from_optimum)
+        scale = tuple(self.metrics(w_ref).values()) if weighted else ()
+        key = (scale, callback, warm, from_optimum)
         if key in self._solvers:
             solver, progress = self._solvers[key]
             progress.it = 0
@@ -567,9 +570,13 @@ class GaitNLP:
             opts["ipopt.mu_init"] = RESTART_MU
         progress = SolverMonitor(self.w.numel(), self.g.numel(), self.lbg, self.ubg, callback)
         opts["iteration_callback"] = progress
-        f = self.objective(w_ref)
-        if self.derivatives_mode() == "compiled":
-            opts.update(nlp_derivatives(self, f))
+        compiled = self.derivatives_mode() == "compiled"
+        if (scale, compiled) not in self._objectives:
+            f = self.objective(w_ref)
+            self._objectives[scale, compiled] = (f, nlp_derivatives(self, f) if compiled
+                                                 else {})
+        f, derivatives = self._objectives[scale, compiled]
+        opts.update(derivatives)
         solver = ca.nlpsol("gait", "ipopt", {"x": self.w, "f": f, "g": self.g}, opts)
         self._solvers[key] = (solver, progress)
         return solver
