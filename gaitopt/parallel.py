@@ -112,6 +112,10 @@ LOCAL_CLUSTER_CONFIG = {"distributed.worker.profile.enabled": False,
 # each process, after the cluster's start has left these settings; it preloads
 # gaitopt.cases as Dask's preload.)
 FORKSERVER_PRELOAD = ("distributed", *WORKER_PRELOAD)
+# What else Dask's nannies set in this process's os.environ (and never set back): the mark
+# of the process whose children set their process titles (distributed.proctitle), its pid.
+# Set back with the pre-spawn environment after the last cluster (:func:`restore_environ`).
+NANNY_ENVIRON = ("__DASK_PARENT_PID",)
 # The scheduler's HTTP server (Dask starts one even without a dashboard: its health and
 # metrics routes) listens on a free port of the loopback interface, not on Dask's default
 # 8787: when another program holds 8787, Dask would warn on stderr ("Port 8787 is already in
@@ -444,31 +448,14 @@ class _Dask:
         self.cluster = None
         self.forked = False
         if backend.scheduler is None:
-            forked = LOCAL_CLUSTER_CONFIG[START_METHOD] == "forkserver"
-            if forked:
-                # The server's imports (~1.5 s of CPU: the start's longest chain) run while
-                # this process imports dask and distributed: it starts first, with
-                # distributed's default pre-spawn environment, and again below in the rare
-                # case that a user's Dask configuration changes that environment.
-                guess = worker_environ(default_spawn_environ())
-                start_forkserver(guess)
+            forked = False                     # (counted on the forkserver: end it once)
             try:
                 import dask
 
-                dask_defaults()
-                settings = {**LOCAL_CLUSTER_CONFIG, SPAWN_ENVIRON: worker_environ(
-                    dask.config.get(SPAWN_ENVIRON, {}))}
-                if forked and (server_environ(settings[SPAWN_ENVIRON])
-                               != server_environ(guess)):
-                    end_forkserver()
-                    forked = False
-                    forkserver_ended()
-                    # (the guess's variables undone, then the user's environment set)
-                    for k, v in _ForkserverUse.environ_before.items():
-                        if v is None:
-                            os.environ.pop(k, None)
-                        else:
-                            os.environ[k] = v
+                settings = {**LOCAL_CLUSTER_CONFIG, SPAWN_ENVIRON: spawn_environ()}
+                if LOCAL_CLUSTER_CONFIG[START_METHOD] == "forkserver":
+                    # (the server's imports, ~1.5 s of CPU, run while this process imports
+                    # distributed)
                     start_forkserver(settings[SPAWN_ENVIRON])
                     forked = True
                 from distributed import Client, LocalCluster
@@ -549,19 +536,24 @@ def distributed_defaults() -> dict[str, Any]:
     return {}
 
 
-def default_spawn_environ() -> dict[str, Any]:
-    """The nannies' pre-spawn environment as distributed's defaults give it (before a user's
-    Dask configuration, which :class:`_Dask` checks once dask is imported)."""
-    defaults = distributed_defaults()
-    with contextlib.suppress(AttributeError, KeyError, TypeError):
-        return dict(defaults["distributed"]["nanny"]["pre-spawn-environ"])
-    return {}
+def spawn_environ() -> dict[str, Any]:
+    """The pre-spawn environment of gaitopt's nannies: Dask's configuration of it (a user's
+    included) without :data:`UNSET_IN_WORKERS`, read before distributed is imported.
+
+    (dask itself is imported for it, 0.11 s of CPU measured, before the forkserver starts.
+    Starting the server first with distributed's defaults, then again when a user's
+    configuration differed, saved at most that time of a 2.3 s start.)"""
+    import dask
+
+    dask_defaults()
+    return worker_environ(dask.config.get(SPAWN_ENVIRON, {}))
 
 
 class _ForkserverUse:
     """Who uses this process's forkserver: how many of gaitopt's LocalClusters are open, and
     whether gaitopt started the server (and with which preload it found the context), so
-    that the last cluster's close ends a server gaitopt started and leaves anyone else's."""
+    that the last cluster's close ends a server gaitopt started and leaves anyone else's;
+    and which variables of ``os.environ`` were set, over what (:func:`restore_environ`)."""
 
     lock = threading.Lock()
     clusters = 0
@@ -569,7 +561,8 @@ class _ForkserverUse:
     preload: list[str] | None = None
     ending: threading.Thread | None = None
     reserved = False                 # started by prestart_forkserver, for the next cluster
-    environ_before: dict[str, str | None] = {}    # os.environ's values the start replaced
+    environ_before: dict[str, str | None] = {}    # os.environ's values the starts replaced
+    environ_set: dict[str, str] = {}              # and the values they set
 
 
 def start_forkserver(environ: dict[str, Any]) -> None:
@@ -592,7 +585,9 @@ def start_forkserver(environ: dict[str, Any]) -> None:
             if _ForkserverUse.clusters == 1:
                 _ForkserverUse.preload = list(getattr(server, "_preload_modules",
                                                       ["__main__"]))
-                _ForkserverUse.environ_before = {k: os.environ.get(k) for k in env}
+        for k, v in {**env, **dict.fromkeys(NANNY_ENVIRON, str(os.getpid()))}.items():
+            _ForkserverUse.environ_before.setdefault(k, os.environ.get(k))
+            _ForkserverUse.environ_set[k] = v
         os.environ.update(env)
         multiprocessing.get_context("forkserver").set_forkserver_preload(
             list(FORKSERVER_PRELOAD))
@@ -613,15 +608,16 @@ def prestart_forkserver() -> None:
     if (LOCAL_CLUSTER_CONFIG[START_METHOD] != "forkserver" or _ForkserverUse.reserved
             or importlib.util.find_spec("distributed") is None):
         return
-    start_forkserver(worker_environ(default_spawn_environ()))
+    start_forkserver(spawn_environ())
     with _ForkserverUse.lock:
         _ForkserverUse.reserved = True
 
 
 def server_environ(environ: dict[str, Any]) -> dict[str, str]:
     """The environment the forkserver is started with, from the nannies' pre-spawn
-    environment (as the nanny sets it: strings, PYTHONHASHSEED 6640 unless given)."""
-    env = {k: str(v) for k, v in environ.items()}
+    environment (as the nanny sets it: strings, a variable configured as None left out,
+    PYTHONHASHSEED 6640 unless given)."""
+    env = {k: str(v) for k, v in environ.items() if v is not None}
     if env.get("PYTHONHASHSEED") in (None, "0"):
         env["PYTHONHASHSEED"] = "6640"
     return env
@@ -643,7 +639,10 @@ def end_forkserver() -> None:
     server = multiprocessing.forkserver._forkserver
     with _ForkserverUse.lock:
         _ForkserverUse.clusters = max(0, _ForkserverUse.clusters - 1)
-        if _ForkserverUse.clusters or not _ForkserverUse.started:
+        if _ForkserverUse.clusters:
+            return
+        restore_environ()
+        if not _ForkserverUse.started:
             return
         _ForkserverUse.started = False
         stop = getattr(server, "_stop", None)
@@ -659,6 +658,25 @@ def end_forkserver() -> None:
         _ForkserverUse.ending = threading.Thread(target=end, daemon=True,
                                                  name="gaitopt-forkserver-end")
         _ForkserverUse.ending.start()
+
+
+def restore_environ() -> None:
+    """Set back the variables of ``os.environ`` that :func:`start_forkserver` and the
+    clusters' nannies set (the pre-spawn environment: PYTHONHASHSEED, OMP_NUM_THREADS, ...;
+    :data:`NANNY_ENVIRON`), each only if it still has the value they set: a library caller's
+    environment is as it was after the last cluster, and a variable the caller has set since
+    is theirs. (A nanny sets the same values before each worker it starts and never sets
+    them back; a nanny of a cluster not gaitopt's sets them again before its next worker.)
+    Called with :attr:`_ForkserverUse.lock` held."""
+    for k, ours in _ForkserverUse.environ_set.items():
+        if os.environ.get(k) != ours:
+            continue                               # (changed since: not ours to undo)
+        before = _ForkserverUse.environ_before.get(k)
+        if before is None:
+            del os.environ[k]
+        else:
+            os.environ[k] = before
+    _ForkserverUse.environ_before, _ForkserverUse.environ_set = {}, {}
 
 
 def forkserver_ended(timeout: float | None = None) -> bool:

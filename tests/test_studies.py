@@ -249,9 +249,8 @@ if __name__ == "__main__":
 
 
 def test_a_users_dask_configuration_reaches_the_forked_workers(tmp_path):
-    """The forkserver starts with distributed's default pre-spawn environment before dask is
-    imported (gaitopt.parallel._Dask); a user's Dask configuration that changes it starts
-    the server again with theirs: the workers see OMP_NUM_THREADS as configured."""
+    """The forkserver starts with Dask's pre-spawn environment as the user's configuration
+    sets it (gaitopt.parallel.spawn_environ): the workers see OMP_NUM_THREADS as configured."""
     (tmp_path / "config").mkdir()
     (tmp_path / "config" / "mine.yaml").write_text(
         "distributed:\n  nanny:\n    pre-spawn-environ:\n      OMP_NUM_THREADS: 2\n")
@@ -264,6 +263,38 @@ def test_a_users_dask_configuration_reaches_the_forked_workers(tmp_path):
                           text=True, timeout=120, env=env)
     assert done.returncode == 0, done.stderr
     assert done.stdout.strip() == "2"
+
+
+def test_a_library_callers_environment_is_as_it_was_after_a_dask_run(monkeypatch):
+    """The forkserver's start sets Dask's pre-spawn environment in this process's os.environ
+    (as Dask's nannies do before each worker: PYTHONHASHSEED, OMP_NUM_THREADS, ..., and
+    their own __DASK_PARENT_PID); after
+    the last cluster closes, a library caller's os.environ is as it was before the run: a
+    variable it did not have is gone again, one it had has its value back, and one it set
+    itself while the cluster ran is kept. (Without gaitopt.parallel.restore_environ the
+    nannies' values stayed.)"""
+    for name in ("PYTHONHASHSEED", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "__DASK_PARENT_PID"):
+        monkeypatch.delenv(name, raising=False)
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "3")
+    before = dict(os.environ)
+    backend = Backend("dask", 1)
+    with Workers(backend) as workers:
+        record = run_tasks([Task("omp", _omp, {})], backend, workers=workers)
+        assert (os.environ["OMP_NUM_THREADS"], os.environ["OPENBLAS_NUM_THREADS"]) == (
+            "1", "1")                       # (set in this process during the run)
+        os.environ["MKL_NUM_THREADS"] = "7"          # the caller's own, meanwhile
+    assert record["omp"]["omp"] == "1"
+    assert dict(os.environ) == {**before, "MKL_NUM_THREADS": "7"}
+
+
+def test_the_forkserver_environment_is_the_nannies():
+    """Dask's pre-spawn environment as its nanny sets it: strings, PYTHONHASHSEED 6640 unless
+    configured (0 counts as unset), and a variable configured as None left out (Dask's way
+    of not setting it), not set to the string 'None'."""
+    assert parallel.server_environ({"OMP_NUM_THREADS": 1, "MKL_NUM_THREADS": None}) == {
+        "OMP_NUM_THREADS": "1", "PYTHONHASHSEED": "6640"}
+    assert parallel.server_environ({"PYTHONHASHSEED": 0}) == {"PYTHONHASHSEED": "6640"}
+    assert parallel.server_environ({"PYTHONHASHSEED": 12}) == {"PYTHONHASHSEED": "12"}
 
 
 def test_a_local_cluster_says_nothing_when_port_8787_is_taken(tmp_path):
