@@ -16,6 +16,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 from types import SimpleNamespace
@@ -24,6 +25,7 @@ import pytest
 import yaml
 
 import gaitopt.parallel as parallel
+import gaitopt.studies as studies
 from gaitopt.cli import main
 from gaitopt.parallel import (WORKER_PRELOAD, Backend, CaseStore, PartialError, Task,
                               Workers, copy_cases, forkserver_ended, partial_folder,
@@ -756,7 +758,9 @@ def test_the_final_run_begun_during_the_last_start_is_the_final_run():
     one start is left running, from the best optimum in so far (studies.EarlyFinalRun); it
     is kept only when the last start leaves that choice unchanged. Either way the final
     optimum is the one-process run's, to the last bit; an early run from another choice
-    than the final one is dropped, not returned."""
+    than the final one is dropped, not returned. (Which of the two happens here depends on
+    the order the starts finish in: that it is kept when it should be is tested below with
+    stubbed solves, test_the_early_final_run_is_kept_only_if_the_last_start_changes_nothing.)"""
     raw = _small(starts={"sample": "latin_hypercube", "count": 3, "seed": 0,
                          "over": ["gait.frequency", "gait.fin_phase"]})
     problem = problem_from_dict(raw, "multistart", ROOT)
@@ -772,6 +776,63 @@ def test_the_final_run_begun_during_the_last_start_is_the_final_run():
     early.start({**serial.records, OWN_GAIT: serial.own})
     assert early.result((dict(chosen[0]), chosen[1])) is None      # another record
     assert not early.kept
+
+
+class _InOrder:
+    """Workers whose executor hands back canned records one at a time, in a given order of
+    ids (the real run_tasks drives it): a multi-start's arrivals made deterministic."""
+
+    def __init__(self, backend: Backend, records: dict[str, dict], order: list[str]):
+        self.backend, self.records, self.order = backend, records, order
+        self.submitted: set[str] = set()
+
+    def executor(self) -> "_InOrder":
+        return self
+
+    def release(self) -> None:
+        pass
+
+    def submit(self, function, argument, key: str) -> str:
+        self.submitted.add(key)
+        return key
+
+    def wait_any(self, handles: list[str]):
+        key = next(k for k in self.order if k in handles)
+        yield key, self.records[key]
+
+
+@pytest.mark.parametrize("last, kept", [(-0.40, True), (-0.60, False)])
+def test_the_early_final_run_is_kept_only_if_the_last_start_changes_nothing(
+        monkeypatch, last, kept):
+    """run_multistart on workers begins the final run in a thread when one start is left
+    (studies.EarlyFinalRun), from the best optimum in so far (start0002's, -0.5). A last
+    start that is worse (-0.4) leaves that choice: the early run is the final run, the only
+    solve, and final_early says so. A better one (-0.6) changes it: the early run is
+    dropped and the final run solved again, in this thread, from the new choice. (Solves
+    stubbed: each returns where it started from and in which thread it ran.)"""
+    raw = _small(starts={"sample": "latin_hypercube", "count": 3, "seed": 0,
+                         "over": ["gait.frequency", "gait.fin_phase"]})
+    problem = problem_from_dict(raw, "multistart", ROOT)
+    solves: list[SimpleNamespace] = []
+
+    def solve(problem, stage=None, guess=None):
+        solves.append(SimpleNamespace(guess=guess, thread=threading.current_thread().name))
+        return solves[-1]
+
+    monkeypatch.setattr(studies, "optimize_run", solve)
+    monkeypatch.setattr(studies, "warm_start_of", lambda record, source: record["id"])
+    objectives = {OWN_GAIT: -0.1, "start0001": -0.3, "start0002": -0.5, "start0003": last}
+    records = {k: {"id": k, "status": "verified", "objective": f, "parameters": {}}
+               for k, f in objectives.items()}
+    backend = Backend("pool", 2)
+    workers = _InOrder(backend, records, list(objectives))
+    outcome = run_multistart(problem, backend, workers=workers)
+    assert workers.submitted == set(objectives)
+    best = "start0002" if kept else "start0003"
+    assert outcome.final_source == f"{best}'s optimum" and outcome.final.guess == best
+    assert outcome.wall_times["final_early"] is kept
+    assert [s.guess for s in solves] == (["start0002"] if kept else ["start0002", best])
+    assert outcome.final.thread == ("gaitopt-final-run" if kept else "MainThread")
 
 
 def test_multistart_line_pairs_each_runs_figures():
