@@ -19,12 +19,13 @@ measurement only; gaitopt takes no free-form IPOPT options).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import sys
 import time
 from pathlib import Path
+from typing import Iterator
 
-import casadi as ca
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -36,24 +37,34 @@ from gaitopt.optimize.driver import GUESS_CYCLES, build_nlp, initial_guess  # no
 from gaitopt.problem import problem_from_dict  # noqa: E402
 
 
-def solve_with(links: int, extra: dict) -> dict:
-    problem = problem_from_dict(problem_raw("max_speed.yaml", None if links == 4 else links),
-                                f"max_speed ({links} links)", ROOT / "problems")
-    nlp, x_rest = build_nlp(problem)
-    w0 = initial_guess(nlp, x_rest, GUESS_CYCLES)
-    nlp.interval_derivatives()                     # compiled (or loaded) before the timing
-    plain = ca.nlpsol
+@contextlib.contextmanager
+def added_options(extra: dict) -> Iterator[None]:
+    """Within the block, every solver gaitopt.optimize.nlp builds has the IPOPT options
+    ``extra`` added to (or replacing) its own: ``casadi.nlpsol`` wrapped as that module
+    calls it, and restored after (a measurement only: gaitopt takes no free-form IPOPT
+    options). A solver built before the block keeps its options."""
+    plain = nlp_module.ca.nlpsol
 
     def nlpsol(name, plugin, prob, opts):
         return plain(name, plugin, prob, {**opts, **{f"ipopt.{k}": v for k, v in extra.items()}})
 
     nlp_module.ca.nlpsol = nlpsol
     try:
+        yield
+    finally:
+        nlp_module.ca.nlpsol = plain
+
+
+def solve_with(links: int, extra: dict) -> dict:
+    problem = problem_from_dict(problem_raw("max_speed.yaml", None if links == 4 else links),
+                                f"max_speed ({links} links)", ROOT / "problems")
+    nlp, x_rest = build_nlp(problem)
+    w0 = initial_guess(nlp, x_rest, GUESS_CYCLES)
+    nlp.interval_derivatives()                     # compiled (or loaded) before the timing
+    with added_options(extra):
         cpu = time.process_time()
         sol = nlp.solve(w0)
         cpu = time.process_time() - cpu
-    finally:
-        nlp_module.ca.nlpsol = plain
     stats = nlp.last_stats
     reg = np.asarray(stats.get("iterations", {}).get("regularization_size", []))
     return {"options": extra, "status": sol.status, "iterations": sol.iterations,

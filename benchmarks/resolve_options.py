@@ -22,14 +22,14 @@ import sys
 import time
 from pathlib import Path
 
-import casadi as ca
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from bench_coldstart import problem_raw  # noqa: E402
-from gaitopt.optimize import driver, nlp as nlp_module  # noqa: E402
+from ipopt_options import added_options  # noqa: E402
+from gaitopt.optimize import driver  # noqa: E402
 from gaitopt.optimize.nlp import Multipliers  # noqa: E402
 from gaitopt.problem import problem_from_dict  # noqa: E402
 
@@ -80,22 +80,15 @@ def main() -> None:
                      lam_x=sol.multipliers.lam_x, iterations=sol.iterations)
     backoff = first_backoff(nlp, sol, x_rest, tuple(problem.robot.joint_names()))
     print(json.dumps({"backoff": backoff}), flush=True)
-    plain = ca.nlpsol
     for spec in args.options:
         extra = json.loads(spec)
-
-        def nlpsol(name, plugin, prob, opts, extra=extra):
-            return plain(name, plugin, prob,
-                         {**opts, **{f"ipopt.{k}": v for k, v in extra.items()}})
-
-        nlp_module.ca.nlpsol = nlpsol
         nlp._solvers.clear()                   # each set builds its own solver
         try:
-            cpu = time.process_time()
-            new = nlp.solve(sol.w, backoff=backoff)
-            cpu = time.process_time() - cpu
+            with added_options(extra):
+                cpu = time.process_time()
+                new = nlp.solve(sol.w, backoff=backoff)
+                cpu = time.process_time() - cpu
         finally:
-            nlp_module.ca.nlpsol = plain
             nlp._solvers.clear()
         print(json.dumps({"options": extra, "status": new.status, "iterations": new.iterations,
                           "cpu_s": round(cpu, 2), "speed": new.metrics["speed"]}), flush=True)

@@ -401,17 +401,20 @@ def settle(model: SwimmerModel, p: np.ndarray, x0: np.ndarray, rule: SettleRule,
         block, start, tested = so_far[:-2, tested:], tested, so_far.shape[1] - 1
         return refuse(block, start)
 
+    def settled(traj: np.ndarray, speeds: np.ndarray, reached: bool, cycles: int,
+                d: np.ndarray) -> Settled:
+        return Settled(trajectory=traj, dt=dt, model=model, parameters=p,
+                       samples_per_cycle=spc, joint_names=tuple(joint_names),
+                       cycle_speeds=speeds, steady=reached, cycles=cycles, distances=d,
+                       creep=creep_bound(d, rule.cycles, rule.max_cycles))
+
     first = sim.run(x0, p, dt, cycles * spc, until=refused_so_far if refuse else None)
     if first.shape[1] < cycles * spc + 1:       # refused within the first block: not
         whole = (first.shape[1] - 1) // spc     # steady (its rule tests from min_cycles on)
         blocks = [first[:-2, c * spc:(c + 1) * spc + 1] for c in range(whole)]
         d = np.array([cycle_distance(a, b, nj, rule)
                       for a, b in zip(blocks[:-1], blocks[1:])])
-        return Settled(trajectory=first, dt=dt, model=model, parameters=p,
-                       samples_per_cycle=samples_per_cycle, joint_names=tuple(joint_names),
-                       cycle_speeds=cycle_speeds(first[_X], first[_Z], spc, nu), steady=False,
-                       cycles=whole, distances=d, creep=creep_bound(d, rule.cycles,
-                                                                    rule.max_cycles))
+        return settled(first, cycle_speeds(first[_X], first[_Z], spc, nu), False, whole, d)
     # every whole cycle's samples (n_states + 2, spc + 1), the first block split
     per_cycle = [first[:, c * spc:(c + 1) * spc + 1] for c in range(cycles)]
     distances = [cycle_distance(a[:-2], b[:-2], nj, rule)
@@ -437,8 +440,4 @@ def settle(model: SwimmerModel, p: np.ndarray, x0: np.ndarray, rule: SettleRule,
         cycles += 1
         refused = refuse is not None and refuse(nxt[:-2], (cycles - 1) * spc)
     traj = np.hstack([per_cycle[0]] + [b[:, 1:] for b in per_cycle[1:]])
-    d = np.array(distances)
-    return Settled(trajectory=traj, dt=dt, model=model, parameters=p,
-                   samples_per_cycle=samples_per_cycle, joint_names=tuple(joint_names),
-                   cycle_speeds=speeds(), steady=steady(), cycles=cycles, distances=d,
-                   creep=creep_bound(d, rule.cycles, rule.max_cycles))
+    return settled(traj, speeds(), steady(), cycles, np.array(distances))

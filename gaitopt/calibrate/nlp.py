@@ -41,9 +41,10 @@ def quantity_value(name: str, own_mode: str, per_mode: dict[str, dict[str, objec
 
 
 def moved_peak_multipliers(lam_g: np.ndarray, n_eq: int, n_samples: int,
-                           before: dict[str, int], after: dict[str, int]) -> np.ndarray:
+                           before: dict[str, int], moved: dict[str, int]) -> np.ndarray:
     """IPOPT's constraint multipliers ``lam_g`` of a solve with the peak samples ``before``
-    (mode -> k*), laid out for the re-solve with the peaks ``after``: the equalities' first
+    (mode -> k*), laid out for the re-solve in which the modes of ``moved`` have their peak
+    at the sample it gives (mode -> new k*; the other modes keep theirs): the equalities' first
     ``n_eq`` as they are, then per mode (in ``before``'s order, the NLP's) the rows
     M_j^2 - M_k*^2 <= 0 of every sample j != k*. A row of both NLPs keeps its multiplier;
     the row new to the re-solve (j = the old k*) starts at 0: it is the old tie row turned
@@ -55,7 +56,7 @@ def moved_peak_multipliers(lam_g: np.ndarray, n_eq: int, n_samples: int,
         rows = dict(zip((j for j in range(n_samples) if j != k), lam_g[at:at + n_samples - 1]))
         at += n_samples - 1
         rows[k] = 0.0
-        k_new = after.get(mode, k)
+        k_new = moved.get(mode, k)
         out.append(np.array([rows[j] for j in range(n_samples) if j != k_new]))
     return np.concatenate(out)
 
@@ -253,10 +254,9 @@ class CalibrationNLP:
                     or not stats.get("success")):
                 break
             f_prev = f_now
-            after = {**peak_index, **change}
             duals = {"lam_g0": moved_peak_multipliers(np.asarray(sol["lam_g"]).ravel(),
                                                       self.g_eq.numel(), n_s, peak_index,
-                                                      after),
+                                                      change),
                      "lam_x0": np.asarray(sol["lam_x"]).ravel()}
             peak_index.update(change)
         W = self.wl.unpack(wk)

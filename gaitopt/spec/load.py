@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import copy
 import json
+import stat
 from pathlib import Path
 from typing import Any
 
@@ -208,28 +209,22 @@ def _check_mode(problem: ProblemSpec, robot: Robot, where: str, robot_path: Path
 
 def _robot_path(spec: ProblemSpec, where: str, base_dir: Path,
                 robots: RobotCache | None) -> Path:
-    """The robot file's resolved path; ProblemError if it is no file."""
+    """The robot file's resolved path; ProblemError if it is no file (a folder, or nothing)."""
     if robots is not None and not robots.watch_files and (base_dir, spec.robot) in robots.paths:
         return robots.paths[base_dir, spec.robot]
+    path = base_dir / spec.robot
     try:
-        path = (base_dir / spec.robot).resolve()
-        found = path.is_file()
-    except (OSError, ValueError):             # a NUL byte, a name too long for the system
-        path, found = base_dir / spec.robot, False
-    if robots is not None and found:
-        robots.paths[base_dir, spec.robot] = path
-    if not found:
-        what = "is a folder, not a file" if _is_dir(path) else "not found"
+        path = path.resolve()
+        mode = path.stat().st_mode          # (one stat tells a file, a folder or neither)
+    except (OSError, ValueError):           # none there, a NUL byte, a name too long
+        mode = 0
+    if not stat.S_ISREG(mode):
+        what = "is a folder, not a file" if stat.S_ISDIR(mode) else "not found"
         raise ProblemError(f"{where}: robot: robot file {quote(spec.robot)} {what} "
                            f"(looked at {quote(str(path), 2 * QUOTE_CHARS)})")
+    if robots is not None:
+        robots.paths[base_dir, spec.robot] = path
     return path
-
-
-def _is_dir(path: Path) -> bool:
-    try:
-        return path.is_dir()
-    except (OSError, ValueError):
-        return False
 
 
 def problem_from_dict(raw: dict[str, Any], where: str, base_dir: Path,
