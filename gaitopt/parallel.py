@@ -105,7 +105,8 @@ LOCAL_CLUSTER_CONFIG = {"distributed.worker.profile.enabled": False,
 # another thread, which forking this process (threads: the workers' start, Dask's event
 # loop, gcc's compile threads) could not promise ("fork"). A worker loads the compiled
 # functions from the disk cache itself, after the fork. The server is ended when the last
-# of this process's LocalClusters closes (:func:`end_forkserver`), and exits with this
+# of this process's LocalClusters closes (:func:`end_forkserver`; the variables set in this
+# process's os.environ for it are then set back, :func:`restore_environ`), and exits with this
 # interpreter if that close never comes (Python's own rule: it exits when its parent does,
 # killed or not); a later LocalCluster starts a fresh one. (A
 # worker the nanny starts again after a loss is spawned: Dask reads the method as it starts
@@ -448,14 +449,25 @@ class _Dask:
         self.cluster = None
         self.forked = False
         if backend.scheduler is None:
-            forked = False                     # (counted on the forkserver: end it once)
+            forked = LOCAL_CLUSTER_CONFIG[START_METHOD] == "forkserver"
+            if forked:
+                # The server's imports (~1.5 s of CPU: the start's longest chain) run while
+                # this process imports dask and distributed: it starts first, with
+                # distributed's default pre-spawn environment, and again below in the rare
+                # case that a user's Dask configuration changes that environment.
+                guess = worker_environ(default_spawn_environ())
+                start_forkserver(guess)
             try:
                 import dask
 
-                settings = {**LOCAL_CLUSTER_CONFIG, SPAWN_ENVIRON: spawn_environ()}
-                if LOCAL_CLUSTER_CONFIG[START_METHOD] == "forkserver":
-                    # (the server's imports, ~1.5 s of CPU, run while this process imports
-                    # distributed)
+                dask_defaults()
+                settings = {**LOCAL_CLUSTER_CONFIG, SPAWN_ENVIRON: worker_environ(
+                    dask.config.get(SPAWN_ENVIRON, {}))}
+                if forked and (server_environ(settings[SPAWN_ENVIRON])
+                               != server_environ(guess)):
+                    end_forkserver()             # (the guess's variables set back with it)
+                    forked = False
+                    forkserver_ended()
                     start_forkserver(settings[SPAWN_ENVIRON])
                     forked = True
                 from distributed import Client, LocalCluster
@@ -536,17 +548,18 @@ def distributed_defaults() -> dict[str, Any]:
     return {}
 
 
-def spawn_environ() -> dict[str, Any]:
-    """The pre-spawn environment of gaitopt's nannies: Dask's configuration of it (a user's
-    included) without :data:`UNSET_IN_WORKERS`, read before distributed is imported.
+def default_spawn_environ() -> dict[str, Any]:
+    """The nannies' pre-spawn environment as distributed's defaults give it (before a user's
+    Dask configuration, which :class:`_Dask` checks once dask is imported).
 
-    (dask itself is imported for it, 0.11 s of CPU measured, before the forkserver starts.
-    Starting the server first with distributed's defaults, then again when a user's
-    configuration differed, saved at most that time of a 2.3 s start.)"""
-    import dask
-
-    dask_defaults()
-    return worker_environ(dask.config.get(SPAWN_ENVIRON, {}))
+    (Why a guess, not dask's configuration itself: importing dask first delays the server's
+    spawn by 0.11 s of CPU, 0.3-0.5 s at a load average of 9-10, measured with
+    benchmarks/profile_forkserver_spawn.py; on a quiet machine the server's imports are the
+    longest chain of a start of ~1 s, README "Performance".)"""
+    defaults = distributed_defaults()
+    with contextlib.suppress(AttributeError, KeyError, TypeError):
+        return dict(defaults["distributed"]["nanny"]["pre-spawn-environ"])
+    return {}
 
 
 class _ForkserverUse:
@@ -608,7 +621,7 @@ def prestart_forkserver() -> None:
     if (LOCAL_CLUSTER_CONFIG[START_METHOD] != "forkserver" or _ForkserverUse.reserved
             or importlib.util.find_spec("distributed") is None):
         return
-    start_forkserver(spawn_environ())
+    start_forkserver(worker_environ(default_spawn_environ()))
     with _ForkserverUse.lock:
         _ForkserverUse.reserved = True
 

@@ -247,12 +247,17 @@ if __name__ == "__main__":
     backend = Backend("dask", 1)
     with Workers(backend) as workers:
         print(run_tasks([Task("omp", _omp, {})], backend, workers=workers)["omp"]["omp"])
+    import os
+    print(os.environ.get("OMP_NUM_THREADS"))
 """
 
 
 def test_a_users_dask_configuration_reaches_the_forked_workers(tmp_path):
-    """The forkserver starts with Dask's pre-spawn environment as the user's configuration
-    sets it (gaitopt.parallel.spawn_environ): the workers see OMP_NUM_THREADS as configured."""
+    """The forkserver starts with distributed's default pre-spawn environment before dask is
+    imported (gaitopt.parallel._Dask); a user's Dask configuration that changes it starts
+    the server again with theirs: the workers see OMP_NUM_THREADS as configured, and after
+    the run the script's own environment has none again (the guess's and the user's values
+    both set back)."""
     (tmp_path / "config").mkdir()
     (tmp_path / "config" / "mine.yaml").write_text(
         "distributed:\n  nanny:\n    pre-spawn-environ:\n      OMP_NUM_THREADS: 2\n")
@@ -264,7 +269,7 @@ def test_a_users_dask_configuration_reaches_the_forked_workers(tmp_path):
     done = subprocess.run([sys.executable, str(script), str(ROOT)], capture_output=True,
                           text=True, timeout=120, env=env)
     assert done.returncode == 0, done.stderr
-    assert done.stdout.strip() == "2"
+    assert done.stdout.split() == ["2", "None"]
 
 
 def test_a_library_callers_environment_is_as_it_was_after_a_dask_run(monkeypatch):
