@@ -186,3 +186,14 @@ def test_report_bad_input_exits_2(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "file not found" in err[0]
     assert not (tmp_path / "r").exists()
+
+
+def test_an_optimum_report_names_an_empty_parameter_group():
+    """A robot of one body link has no phase lags: its parameter row says so instead of an
+    empty cell (seen on a one-link robot's max_speed report)."""
+    from gaitopt.report.optimization import report_markdown
+    root = Path(__file__).resolve().parents[1]
+    summary = json.loads((root / "results" / "max_speed" / "summary.json").read_text())
+    summary["parameters"]["phase_lags"] = []
+    text = report_markdown(summary, "one_link")
+    assert "| phase_lags | none for this robot | rad |" in text

@@ -177,7 +177,7 @@ def report_markdown(summary: dict, problem_name: str, race: bool = False) -> str
     lines += ["", "## Optimal CPG parameters", "", "| parameter | value | unit |", "|---|---|---|"]
     units = summary["parameter_units"]
     for name, values in summary["parameters"].items():
-        shown = ", ".join(f"{v:.4g}" for v in values)
+        shown = ", ".join(f"{v:.4g}" for v in values) or "none for this robot"
         lines.append(f"| {name} | {shown} | {units.get(name, '')} |")
     lines += ["", f"Active constraints: {', '.join(summary['active_constraints']) or 'none'}."]
     starts = summary.get("starts") or []
