@@ -102,6 +102,42 @@ def test_split_chunks_read_earlier_values_in_place():
         assert not re.search(rf"(?m)^  a{store.group(2)}=", rest)  # stored after its last write
 
 
+def _reference_chunk(lines: list[str]) -> list[str]:
+    """The chunk rewriting spelled out: each read of a variable not yet written in the
+    chunk (a target counts from the line after its own) becomes ``v[N]``."""
+    written, out = set(), []
+    for line in lines:
+        target = re.match(r"  a(\d+)=", line)
+        cut = target.end() if target else 0
+        out.append(line[:cut] + re.sub(r"a(\d+)", lambda m: m.group(0) if m.group(1) in
+                                        written else f"v[{int(m.group(1))}]", line[cut:]))
+        if target:
+            written.add(target.group(1))
+    return out
+
+
+def test_the_chunk_rewriting_reads_exactly_the_values_not_yet_written():
+    """split's one-pass rewriting of a chunk (one re.split of its text) gives the text of
+    the plain per-read substitution, on the cases that differ: a target read on its own
+    line (the earlier value), read on the next line and by a store line, a variable read
+    before and after its first write, a first line that reads its own target."""
+    from gaitopt.codegen.split import _chunk
+    lines = ["  a3=(a3+a0012);", "  a5=sin(a3);", "  if (res[0]!=0) res[0][1]=a5;",
+             "  a0012=(a5*a0012);", "  a7=(a0012-a9);", "  if (res[0]!=0) res[0][0]=a9;",
+             "  a9=a7;", "  a5=(a5+a9);"]
+    out, exposed, written, last = _chunk(lines)
+    assert out == _reference_chunk(lines)
+    assert out[0] == "  a3=(v[3]+v[12]);" and out[3] == "  a0012=(a5*v[12]);"
+    assert exposed == {"3", "0012", "9"} and written == {"3", "5", "0012", "7", "9"}
+    assert last == {"3": 0, "5": 7, "0012": 3, "7": 4, "9": 6}
+    source = codegen.c_source(_mid_size_function())       # CasADi's own statements
+    body = [line for line in source[source.index("{", source.index("casadi_f0(")) + 1:
+                                    source.index("\n}\n", source.index("casadi_f0("))]
+            .strip("\n").split("\n") if line.startswith(("  a", "  if"))]
+    for first in range(0, len(body), 100):
+        assert _chunk(body[first:first + 100])[0] == _reference_chunk(body[first:first + 100])
+
+
 def test_a_library_that_disagrees_with_its_function_is_never_used(tmp_path, monkeypatch):
     """The guard on code generation: a build whose code computes something else (here one
     operation sabotaged in the split source) is deleted and the uncompiled function used,

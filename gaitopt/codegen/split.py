@@ -27,6 +27,7 @@ LAYOUT = f"split: chunk {CHUNK}, unit {UNIT}, above {SPLIT_ABOVE}, values read i
 # followed by a digit); a statement's target at the start of its line; the statements of a
 # straight-line function body
 _VAR = re.compile(r"a(\d+)")
+_NAMED = re.compile(r"(a\d+)")
 _TARGET = re.compile(r"  a(\d+)=")
 _STATEMENTS = re.compile(r"(?:  (?:a\d+=|if \(res\[\d+\]!=0\) )[^\n]*;\n)*")
 
@@ -34,27 +35,45 @@ _STATEMENTS = re.compile(r"(?:  (?:a\d+=|if \(res\[\d+\]!=0\) )[^\n]*;\n)*")
 def _chunk(lines: list[str]) -> tuple[list[str], set[str], set[str], dict[str, int]]:
     """One chunk's statements with every read of a variable not yet written in the chunk
     made a read of its slot ``v[N]`` in place; the variables so read (upward-exposed), those
-    written, and the index of each one's last write."""
+    written, and the index of each one's last write.
+
+    The lines are :data:`_STATEMENTS`' (checked by the caller), so a variable is an
+    assignment's target exactly when it starts its line; a target counts as written from
+    the line after its own (``a5=(a5+a3);`` reads the earlier a5). The chunk's text is cut
+    at its variables by one ``re.split`` and walked once: the same text as a substitution
+    calling a Python function per variable read (tests/test_compiled_pieces.py), with
+    fewer Python calls. The split runs in the parent before gcc can start on a function;
+    the 16-link stage Hessian's (211k statements) took 1.7-1.9 s of CPU with the
+    substitution and the liveness's sets copied per chunk, 1.1-1.3 s now (best of 2, load
+    8-10; the stage Jacobian's 0.47 s about the same)."""
+    pieces = _NAMED.split("\n".join(lines))     # text, variable, text, ..., text
     written: set[str] = set()
     exposed: set[str] = set()
     last: dict[str, int] = {}
-
-    def read(match: re.Match) -> str:
-        name = match.group(1)
-        if name in written:
-            return match.group(0)
-        exposed.add(name)
-        return f"v[{int(name)}]"
-
-    out = []
-    for k, line in enumerate(lines):
-        target = _TARGET.match(line)
-        cut = target.end() if target else 0
-        out.append(line[:cut] + _VAR.sub(read, line[cut:]))
-        if target:
-            written.add(target.group(1))
-            last[target.group(1)] = k
-    return out, exposed, written, last
+    line, target, target_line = 0, None, 0
+    for i in range(1, len(pieces), 2):
+        before = pieces[i - 1]
+        if "\n" in before:                    # a new line: the last target is written
+            line += before.count("\n")
+            if target is not None:
+                written.add(target)
+                last[target] = target_line
+                target = None
+            if before.endswith("\n  "):
+                target, target_line = pieces[i], line
+                continue
+        elif i == 1 and before == "  ":      # the first line's target
+            target, target_line = pieces[i], 0
+            continue
+        name = pieces[i]
+        if name not in written:
+            exposed.add(name)
+            pieces[i] = f"v[{int(name[1:])}]"
+    if target is not None:
+        written.add(target)
+        last[target] = target_line
+    return ("".join(pieces).split("\n"), {v[1:] for v in exposed}, {v[1:] for v in written},
+            {v[1:]: k for v, k in last.items()})
 
 
 def split_source(source: str) -> list[str]:
@@ -91,11 +110,12 @@ def split_source(source: str) -> list[str]:
         return [source]                   # not straight-line arithmetic: keep it whole
     parts = [_chunk(body[first:first + CHUNK]) for first in range(0, len(body), CHUNK)]
     stores, live = [set()] * len(parts), set()
-    for c in reversed(range(len(parts))):
-        _, exposed, written, _ = parts[c]
+    for c in reversed(range(len(parts))):   # in place: live holds up to tens of thousands
+        _, exposed, written, _ = parts[c]    # of names, a chunk's sets a hundred or two
         stores[c] = written & live
-        live = exposed | (live - written)
-    width = max(int(v) for _, exposed, written, _ in parts for v in exposed | written) + 1
+        live -= written
+        live |= exposed
+    width = max(max(map(int, exposed | written)) for _, exposed, written, _ in parts) + 1
     signature = "(const casadi_real** arg, casadi_real** res, casadi_real* v)"
     functions = []
     for c, (lines, _, written, last) in enumerate(parts):
@@ -106,9 +126,12 @@ def split_source(source: str) -> list[str]:
         after: dict[int, list[str]] = {}
         for v in sorted(stores[c]):
             after.setdefault(last[v], []).append(f"  v[{int(v)}]=a{v};")
-        for k, line in enumerate(lines):
-            out.append(line)
-            out += after.get(k, [])
+        done = 0                             # the lines up to each store, then the store
+        for k in sorted(after):
+            out += lines[done:k + 1]
+            out += after[k]
+            done = k + 1
+        out += lines[done:]
         functions.append("\n".join(out) + "\n}\n")
     # each unit needs the macros and the helper functions (made file-local)
     helpers = re.sub(r"(?m)^(casadi_real|casadi_int|void|int) (casadi_\w+\()", r"static \1 \2",
