@@ -24,11 +24,9 @@ CHUNK, UNIT, SPLIT_ABOVE = 100, 12000, 4000
 LAYOUT = f"split: chunk {CHUNK}, unit {UNIT}, above {SPLIT_ABOVE}, values read in place"
 
 # CasADi's local variables a0, a0001, ... (no other name in a function body has an 'a'
-# followed by a digit); a statement's target at the start of its line; the statements of a
+# followed by a digit), captured so that re.split keeps them; the statements of a
 # straight-line function body
-_VAR = re.compile(r"a(\d+)")
 _NAMED = re.compile(r"(a\d+)")
-_TARGET = re.compile(r"  a(\d+)=")
 _STATEMENTS = re.compile(r"(?:  (?:a\d+=|if \(res\[\d+\]!=0\) )[^\n]*;\n)*")
 
 
