@@ -436,6 +436,19 @@ def reference_start():
     return nlp, x_rest, stride, runs
 
 
+def every_block_of(run):
+    """A stand-in for settle that returns ``run`` after handing its ``refuse`` test every
+    cycle of it, each block from the last one's last sample (settle's blocks), refused or
+    not: the coarse pass then sees every sample of the run it returns, as it does of a run
+    settle cuts at its refused block."""
+    def fake(*args, refuse=None, **kwargs):
+        spc, n = run.samples_per_cycle, run.trajectory.shape[1]
+        for start in range(0, n - 1, spc) if refuse is not None else ():
+            refuse(run.states[:, start:start + spc + 1], start)
+        return run
+    return fake
+
+
 @pytest.mark.parametrize("name", ["tau", "phi"])
 def test_the_coarse_pass_refuses_exactly_what_the_fine_grid_refuses(reference_start, name,
                                                                     monkeypatch):
@@ -464,7 +477,7 @@ def test_the_coarse_pass_refuses_exactly_what_the_fine_grid_refuses(reference_st
             limits = replace(nlp.limits, torque=limit, joint_speed=1e9, model="box")
         monkeypatch.setattr(nlp, "limits", limits)
         fresh = replace(run, memo={})        # nothing evaluated yet
-        monkeypatch.setattr(startup, "settle", lambda *a, **k: fresh)
+        monkeypatch.setattr(startup, "settle", every_block_of(fresh))
         v_fine = startup.start_excess(run.samples(), limits)
         v_coarse_only = startup.start_excess(run.samples(stride), limits)
         assert (v_fine > tol) == refused and (v_coarse_only > tol) == decided_coarse, limit
@@ -512,13 +525,43 @@ def test_a_refused_run_stops_at_its_first_refused_block(reference_start, monkeyp
                               axis=0))) * stride
     monkeypatch.setattr(nlp, "limits", replace(nlp.limits, torque=peak / (1 + 2 * tol),
                                                joint_speed=1e9, model="box"))
+    evaluated = count_evaluated_samples(monkeypatch)
     v, run = startup.start_run(nlp, nlp.p_ref, x_rest, exact=False)
     m = run.trajectory.shape[1]
     # (at the latest in the block after the one that holds the peak: a block is a cycle
     # and at most one of the simulator's chunks of 256 samples more)
     assert v > tol and m <= at + 2 * spc + 256 and run.cycles == (m - 1) // spc < first
     np.testing.assert_array_equal(run.trajectory, full.trajectory[:, :m])
+    # its violation the coarse pass's over every coarse sample of the run, to the bit,
+    # each evaluated once as its block was simulated (a block's first sample is the last
+    # one's last: at most one sample more a block), none after the run
+    coarse = len(range(0, m, stride))
+    assert "outputs" not in run.memo and coarse <= sum(evaluated) <= coarse + m // spc + 1
+    assert v == startup.start_excess(run.samples(stride), nlp.limits)
     monkeypatch.setattr(nlp, "limits", replace(nlp.limits, torque=10 * peak))
+    evaluated.clear()
     v, run = startup.start_run(nlp, nlp.p_ref, x_rest, exact=False)
     assert v <= tol and run.cycles == full.cycles
     np.testing.assert_array_equal(run.trajectory, full.trajectory)
+    # a run that passes: its coarse samples once, as it was simulated, then every sample
+    n = full.trajectory.shape[1]
+    coarse = len(range(0, n, stride))
+    assert coarse + n <= sum(evaluated) <= coarse + n + n // spc + 1
+
+
+def count_evaluated_samples(monkeypatch) -> list[int]:
+    """The samples of each evaluation of the model's outputs from here on (the start-up's
+    coarse pass and the runs' own, gaitopt.fromrest.Settled), in a list."""
+    from gaitopt import fromrest
+
+    evaluated: list[int] = []
+
+    def counted(evaluate):
+        def call(model, states, p):
+            evaluated.append(states.shape[1])
+            return evaluate(model, states, p)
+        return call
+
+    monkeypatch.setattr(startup, "evaluate_outputs", counted(startup.evaluate_outputs))
+    monkeypatch.setattr(fromrest, "evaluate_outputs", counted(fromrest.evaluate_outputs))
+    return evaluated

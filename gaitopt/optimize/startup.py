@@ -106,43 +106,54 @@ def start_run(nlp: GaitNLP, p: np.ndarray, x_rest: np.ndarray,
     coarse violation is at most the fine one, and a run whose coarse violation exceeds the
     tolerance exceeds it on the fine grid too. A run that passes the coarse pass is
     evaluated on every sample, so what the fine check refuses is refused, and nothing else.
-    The coarse pass also runs as the run is simulated (:func:`refused_block`): a run is
-    stopped at the first block (cycle) whose coarse samples exceed the limits, its verdict
-    known (the rates the bisection refuses exceed mid-rise, long before steady), and its
-    violation is that of the samples simulated, a lower bound still.
+    The coarse pass runs as the run is simulated (:class:`CoarsePass`, block by block): a
+    run is stopped at the first block (cycle) whose coarse samples exceed the limits, its
+    verdict known (the rates the bisection refuses exceed mid-rise, long before steady),
+    and its violation is that of the samples simulated, a lower bound still. The blocks
+    cover every sample of the run, so the largest excess they found is the coarse pass's
+    over the whole run: it is not evaluated again after the run.
     """
     V, L = nlp.spec.verification, nlp.limits
     spc = from_rest_samples(nlp)
-    refuse = None if exact else refused_block(nlp, p, coarse_stride(spc))
+    coarse = None if exact else CoarsePass(nlp, p, coarse_stride(spc))
     run = settle(nlp.model, p, perturbed_start(x_rest, nlp.model, p, kick=0.0),
-                 settle_rule(V), samples_per_cycle=spc, rtol=V.rtol, refuse=refuse)
-    if not exact:
-        coarse = start_excess(run.samples(coarse_stride(spc)), L)
-        if coarse > V.constraint:
-            return coarse, run
+                 settle_rule(V), samples_per_cycle=spc, rtol=V.rtol, refuse=coarse)
+    if coarse is not None and coarse.excess > V.constraint:
+        return coarse.excess, run
     return start_excess(run.samples(), L), run
 
 
-def refused_block(nlp: GaitNLP, p: np.ndarray, stride: int):
-    """The coarse pass's test of a block of a run's states (shape (n_states, n), its first
-    sample the run's sample ``first``): the limits (:func:`start_excess`) at its samples of
-    the run's coarse grid (every ``stride``-th sample of the run, those :func:`start_run`
-    evaluates after the run) over the verification's ``constraint`` tolerance. Those
-    samples are samples of the run's fine grid, so a block it refuses, the fine check
-    refuses."""
-    tol, limits = nlp.spec.verification.constraint, nlp.limits
-    nu = float(nlp.model.layout.unpack(p)["frequency"][0])
+class CoarsePass:
+    """The coarse pass over a run from rest as it is simulated: ``settle``'s ``refuse``
+    test of each block of the run's states (shape (n_states, n), its first sample the
+    run's sample ``first``), which evaluates the limits (:func:`start_excess`) at the
+    block's samples of the run's coarse grid (every ``stride``-th sample of the run) and
+    refuses a block whose excess is over the verification's ``constraint`` tolerance.
+    Those samples are samples of the run's fine grid, so a block it refuses, the fine check
+    refuses.
 
-    def refuse(states: np.ndarray, first: int) -> bool:
-        coarse = states[:, -first % stride::stride]
+    ``excess``: the largest excess of the blocks tested so far. settle's blocks cover every
+    sample of the run (each starts on the last one's last sample), and a peak over blocks
+    is the peak over their union (max is exact, and x - 1 rounds monotonically), so after
+    the run it is the excess over every coarse sample of the run, to the bit
+    (tests/test_startup.py), without a second evaluation of the outputs."""
+
+    def __init__(self, nlp: GaitNLP, p: np.ndarray, stride: int) -> None:
+        self.model, self.p, self.stride = nlp.model, p, stride
+        self.tolerance, self.limits = nlp.spec.verification.constraint, nlp.limits
+        self.frequency = float(nlp.model.layout.unpack(p)["frequency"][0])
+        self.excess = 0.0
+
+    def __call__(self, states: np.ndarray, first: int) -> bool:
+        coarse = states[:, -first % self.stride::self.stride]
         if coarse.shape[1] == 0:                # a block between two coarse samples
             return False
         n = coarse.shape[1]
         samples = Samples(time=np.arange(n, dtype=float), outputs=evaluate_outputs(
-            nlp.model, coarse, p), work=np.zeros(n), frequency=nu)
-        return start_excess(samples, limits) > tol
-
-    return refuse
+            self.model, coarse, self.p), work=np.zeros(n), frequency=self.frequency)
+        excess = start_excess(samples, self.limits)
+        self.excess = max(self.excess, excess)
+        return excess > self.tolerance
 
 
 def slowest_start(nlp: GaitNLP, sol: NLPSolution, x_rest: np.ndarray
