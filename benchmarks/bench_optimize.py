@@ -74,7 +74,7 @@ def refinement(nlp: GaitNLP, sol, x_rest: np.ndarray):
     solution, its steps, the wall time and the time in IPOPT of its re-solves."""
     names = tuple(load_problem(ROOT / "problems" / "max_speed.yaml").robot.joint_names())
     t0, c0 = time.perf_counter(), time.process_time()
-    refined, steps = refine_limits(nlp, sol, x_rest, names, lambda text: None)
+    refined, steps, _ = refine_limits(nlp, sol, x_rest, names, lambda text: None)
     wall = time.perf_counter() - t0
     CPU["refinement"] = (0.0, time.process_time() - c0)
     return refined, steps, wall, sum(step["solve_time_s"] for step in steps)

@@ -389,10 +389,11 @@ def test_the_refinement_takes_a_starts_excess_out_in_its_first_resolve(violation
     monkeypatch.setattr(driver, "slowest_start", lambda nlp_, sol, x: (violation, run))
     monkeypatch.setattr(startup, "per_joint_ratios", lambda run_, limits: _ratios(
         nlp, {("tau", 1): 1 + violation, ("envelope", 1): 1 + violation}))
-    sol, records = driver.refine_limits(nlp, first, x_rest, (), lambda text: None,
-                                        start_check=True)
+    sol, records, start_taken_out = driver.refine_limits(nlp, first, x_rest, (),
+                                                         lambda text: None, start_check=True)
     step = records[0]
     nodes = max(step["excess"].values())
+    assert start_taken_out == ("start_limit_violation_rel" in step) == (violation > nodes)
     assert step["success"] and 0 < nodes < 0.02
     assert step["backoff"]["tau_limit"] == pytest.approx(nodes, rel=1e-12)
     if violation > nodes:

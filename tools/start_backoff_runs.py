@@ -67,8 +67,7 @@ def main() -> None:
         print(f"  [{time.perf_counter() - t0:.0f} s] {text}", file=sys.stderr, flush=True)
 
     early = nlp.tl.size > driver.EARLY_START_CHECK_ABOVE
-    sol2, steps = driver.refine_limits(nlp, sol, x_rest, names, say, start_check=early)
-    over = any("start_limit_violation_rel" in r for r in steps)   # as driver.run does
+    sol2, steps, over = driver.refine_limits(nlp, sol, x_rest, names, say, start_check=early)
     sol3, chosen, run, more = driver.start_within_limits_backed_off(nlp, sol2, x_rest, names,
                                                                     say, slowest_first=over)
     ver = verify(nlp, sol3, x_rest, names, nominal=run)

@@ -66,7 +66,7 @@ def main() -> None:
     t0 = time.perf_counter()
     nlp, x_rest = build_nlp(problem)
     sol = nlp.solve(initial_guess(nlp, x_rest, GUESS_CYCLES))
-    sol, _ = refine_limits(nlp, sol, x_rest, tuple(problem.robot.joint_names()),
+    sol, _, _ = refine_limits(nlp, sol, x_rest, tuple(problem.robot.joint_names()),
                            lambda text: None)
     print(f"{args.links} links: optimum {sol.metrics['speed']:.4f} m/s ({sol.status}), "
           f"back-off {sol.backoff}, {time.perf_counter() - t0:.0f} s")

@@ -415,15 +415,15 @@ def run(problem: Problem, callback: Callable[[int, float, float], None] | None =
     within = (nlp.periodic and spec.startup == "within_limits"
               and spec.verification.settle_cycles > 0)
     early = within and nlp.tl.size > EARLY_START_CHECK_ABOVE
-    sol, refinements = refine_limits(nlp, sol, x_rest, names, say, start_check=early)
+    sol, refinements, start_taken_out = refine_limits(nlp, sol, x_rest, names, say,
+                                                      start_check=early)
     records[best]["refinements"] = refinements
     startup = start_run = None
     if within:
         say("slowing the CPG's rise until its start from rest is within limits")
         # a start's excess the refinement took out may be left: its slowest rise first
-        over = any("start_limit_violation_rel" in r for r in refinements)
         sol, startup, start_run, more = start_within_limits_backed_off(
-            nlp, sol, x_rest, names, say, slowest_first=over)
+            nlp, sol, x_rest, names, say, slowest_first=start_taken_out)
         records[best]["refinements"] += more
     say("verifying by simulation")
     ver = verify(nlp, sol, x_rest, names, nominal=start_run)
@@ -488,13 +488,15 @@ REFINED = {"peak_torque_over_limit": ("tau_limit",), "peak_joint_speed_over_limi
 
 def refine_limits(nlp: GaitNLP, sol: NLPSolution, x_rest: np.ndarray,
                   names: tuple[str, ...], say: Callable[[str], None],
-                  start_check: bool = False) -> tuple[NLPSolution, list[dict]]:
+                  start_check: bool = False) -> tuple[NLPSolution, list[dict], bool]:
     """Limits between the nodes: while the fine grid finds a limit exceeded by more than the
     verification's ``constraint`` tolerance, tighten that limit's path rows by the excess
     found (back-off: the NLP's samples then sit that far inside, and the peak between them
     at the limit) and re-solve warm from the last solution (:func:`resolve_backed_off`), at
     most ``max_refinements`` times. The back-off adds to the one ``sol`` was solved with.
-    Returns the last successful solution and a record of each step.
+    Returns the last successful solution, a record of each step, and whether a re-solve took
+    a start's excess out too (``start_check``, below: the start-up then runs its slowest
+    rise first, :func:`start_up`).
 
     Measured on problems/max_speed.yaml (K = 40), a back-off of 0.2 % / 1 % / 5 % of the
     torque and speed limits re-solved from the optimum: 31 / 32 / 27 iterations from its
@@ -511,9 +513,13 @@ def refine_limits(nlp: GaitNLP, sol: NLPSolution, x_rest: np.ndarray,
     V = nlp.spec.verification
     records: list[dict] = []
     backoff: dict[str, float] = dict(sol.backoff)
+    start_taken_out = False
     for _ in range(V.max_refinements):
         if not sol.success:
             break
+        # (the fine grid's check is most of a large robot's refinement: 16 links, about 5 s
+        # of CPU, told apart from the stage before it)
+        say("checking the limits between the nodes")
         fig = verify(nlp, sol, x_rest, names, from_rest=False).figures
         excess = {k: fig[k] - 1 for k in REFINED if k in fig and fig[k] - 1 > V.constraint}
         if not excess:
@@ -535,6 +541,7 @@ def refine_limits(nlp: GaitNLP, sol: NLPSolution, x_rest: np.ndarray,
                 start = {"start_limit_violation_rel": v}      # (the start's excess holds
                 for k, b in wanted.items():                   # the nodes' one: max)
                     backoff[k] = max(now[k], b)
+                start_taken_out = True
         say(f"refining the limits between the nodes ({len(records) + 1}/"
             f"{V.max_refinements})")
         # a start's back-off (~10 % for the 16-link robot) moves the bounds far: from the
@@ -545,7 +552,7 @@ def refine_limits(nlp: GaitNLP, sol: NLPSolution, x_rest: np.ndarray,
         if not new.success:
             break
         sol = new
-    return sol, records
+    return sol, records, start_taken_out
 
 
 def effective(backoff: dict[str, float], key: str) -> float:
@@ -688,7 +695,7 @@ def start_within_limits_backed_off(nlp: GaitNLP, sol: NLPSolution, x_rest: np.nd
                         "start_limit_violation_rel": chosen.start_violation_rel, **record})
         if not new.success:
             break
-        new, more = refine_limits(nlp, new, x_rest, names, say)
+        new, more, _ = refine_limits(nlp, new, x_rest, names, say)
         records += more
         say("slowing the CPG's rise until its start from rest is within limits")
         # another back-off may follow: its slowest rise first (the bisection only if it
