@@ -6,7 +6,8 @@ For each problem (default `problems/max_speed.yaml`; `--links N`: bench_coldstar
 posterior links), one warm `optimize.run` in this process with `gaitopt.simulate.Simulator.run`
 wrapped (here, not in the library): per caller (the orbit guess, the reference gait's run, the
 start-up's runs from rest, the verification) the runs, the samples simulated and their CPU
-time, and each stage's CPU time (`time.process_time`; gcc's, in other processes, not counted).
+time, and each stage's CPU time (`time.process_time`; gcc's, in other processes, not counted), and a
+digest of the results (:func:`results_digest`: equal in two trees, the same to the bit).
 
 ``--guess-from-baseline``: the experiment of making the guess's run and the reference gait's
 run one (task h-rest). The periodic guess is the last of 30 cycles from rest at K samples a
@@ -22,6 +23,8 @@ w(s) = w_guess + s (w_continued - w_guess): the objective for each s.
 from __future__ import annotations
 
 import argparse
+import hashlib
+import json
 import math
 import sys
 import time
@@ -105,11 +108,33 @@ def census(problem) -> None:
     for (t, text), end in zip(marks, [m[0] for m in marks[1:]] + [t1]):
         spans[text] += end - t
     print(f"{problem.path}: objective {res.solution.objective!r}, verified {res.verified}, "
-          f"CPU {t1 - t0:.2f} s")
+          f"CPU {t1 - t0:.2f} s, results {results_digest(res)}")
     for who, (n, samples, cpu) in calls.items():
         print(f"  {who}: {n} runs ({samples} samples simulated, {cpu:.3f} CPU s)")
     for text, cpu in spans.items():
         print(f"  stage '{text}': {cpu:.3f} CPU s")
+
+
+def results_digest(res) -> str:
+    """A SHA-256 (its first 16 hex digits) of everything the run computed: its summary
+    without the keys that time it (as tools/compare_results.py counts them apart) and the
+    problem's text; equal digests of two trees' runs are the same results to the bit
+    (json writes floats by repr)."""
+    def computed(value):
+        if isinstance(value, dict):
+            return {str(k): computed(v) for k, v in value.items()
+                    if not any(t in str(k) for t in ("time", "wall", "worker"))}
+        if isinstance(value, (list, tuple)):
+            return [computed(v) for v in value]
+        if isinstance(value, np.ndarray):
+            return computed(value.tolist())
+        return value.item() if isinstance(value, np.generic) else value
+
+    summary = res.summary()
+    for key in ("problem", "problem_file", "gaitopt_version"):
+        summary.pop(key, None)
+    text = json.dumps(computed(summary), sort_keys=True, default=repr)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 def continued_guess(problem) -> None:
