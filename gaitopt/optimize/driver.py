@@ -517,8 +517,7 @@ def refine_limits(nlp: GaitNLP, sol: NLPSolution, x_rest: np.ndarray,
     for _ in range(V.max_refinements):
         if not sol.success:
             break
-        # (the fine grid's check is most of a large robot's refinement: 16 links, about 5 s
-        # of CPU, told apart from the stage before it)
+        # (the fine grid's check, a stage of its own: it was counted in the one before)
         say("checking the limits between the nodes")
         fig = verify(nlp, sol, x_rest, names, from_rest=False).figures
         excess = {k: fig[k] - 1 for k in REFINED if k in fig and fig[k] - 1 > V.constraint}
@@ -531,6 +530,8 @@ def refine_limits(nlp: GaitNLP, sol: NLPSolution, x_rest: np.ndarray,
                     step[row] = max(step.get(row, 0.0), over)
         for row, over in step.items():       # every joint's rows (the peak is over all)
             backoff = backoffs.added(backoff, row, over, MAX_BACKOFF)
+        say(f"refining the limits between the nodes ({len(records) + 1}/"
+            f"{V.max_refinements})")
         start = {}
         if start_check and not records:     # the first re-solve takes out the start's
             v, run = slowest_start(nlp, sol, x_rest)    # excess too, if no rise would
@@ -542,8 +543,6 @@ def refine_limits(nlp: GaitNLP, sol: NLPSolution, x_rest: np.ndarray,
                 for k, b in wanted.items():                   # the nodes' one: max)
                     backoff[k] = max(now[k], b)
                 start_taken_out = True
-        say(f"refining the limits between the nodes ({len(records) + 1}/"
-            f"{V.max_refinements})")
         # a start's back-off (~10 % for the 16-link robot) moves the bounds far: from the
         # point alone (FAR_BACKOFF)
         new, record = resolve_backed_off(nlp, sol, backoff,
