@@ -38,6 +38,11 @@ import yaml
 import gaitopt
 from gaitopt.codegen.cache import cache_dir
 from gaitopt.interrupt import descendants
+from gaitopt.model.dynamics import build_model
+from gaitopt.model.parameters import Topology
+from gaitopt.optimize.driver import build_nlp
+from gaitopt.problem import load_problem
+from gaitopt.simulate import shared_simulator
 
 from .conftest import PROBLEMS
 
@@ -174,6 +179,25 @@ def tiny_problems(folder: Path) -> dict[str, list[str]]:
     return argv
 
 
+def compile_for(problem_file: Path, optimize: bool) -> None:
+    """Load, or compile into the shared compile cache, what a run of the problem needs (the
+    simulation's right-hand side and outputs; with ``optimize`` the stage derivatives too),
+    here in the test's process.
+
+    Why: a lane's first run times the job for the random moments, and a run that compiles is
+    no warm run (:meth:`Lane.prepare`), so it ran again: on the suite's cold cache, where
+    these tests start first, one whole extra run per job (~4 s of CPU for simulate, ~10 s
+    for optimize, measured). Compiling here costs what that first run's compile cost, and a
+    warm cache only loading the libraries (~1 s). The same keys: the cache is keyed by the
+    functions' structure, whichever process builds them."""
+    problem = load_problem(problem_file)
+    shared_simulator(build_model(Topology.of(problem.robot)))
+    if optimize:
+        nlp, _ = build_nlp(problem)
+        with nlp.derivatives_in_background() as simulation_ready:
+            simulation_ready()
+
+
 @dataclass
 class Lane:
     """One output folder with an earlier result, and the tries run into it."""
@@ -254,8 +278,11 @@ def test_interrupts_at_random_moments_are_clean(job, tmp_path):
         lanes.append(Lane(folder, argv + (["--no-animation"] if job == "optimize" and k
                                           else [])))
     rng = random.Random(f"{SEED}-{job}")
-    if lanes[0].prepare():          # it compiled: again, warm (a warm cache: one run saved)
-        lanes[0].prepare()
+    # (a sweep's cases are simulate's problem with another angle of attack: the same shape)
+    compile_for(tmp_path / ("optimize.yaml" if job == "optimize" else "simulate.yaml"),
+                optimize=job == "optimize")
+    if lanes[0].prepare():          # it compiled all the same (another test's new entry
+        lanes[0].prepare()          # beside it): again, warm
     threads = [threading.Thread(target=lane.prepare) for lane in lanes[1:]]
     for t in threads:
         t.start()

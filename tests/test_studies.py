@@ -505,10 +505,15 @@ def test_optimisation_sweep_interrupted_and_resumed(tmp_path):
     computed exactly the cases that were not stored (counted by the run token each record
     carries).
 
-    The uninterrupted run runs in this process, one case after another (``--jobs 1``): a
-    case is the same computation whichever process runs it (the module docstring), so its
-    table must equal the pool's to the last digit all the same, and it spares a process
-    and its two pool workers (~4 s of CPU of the test's ~30)."""
+    Every run is one process running its cases one after another (``--jobs 1``): the
+    uninterrupted one this test's, the interrupted and the resumed one ``gaitopt``
+    processes (the signal's boundary). What this test adds is the whole table through the
+    CLI; the pool's side (2 workers, cases in flight at the interrupt, records computed in
+    workers equal to this process's to the last bit) is the 200-case test's below. A case
+    is the same computation whichever process runs it (the module docstring), so the tables
+    must agree to the last digit all the same, and the pools' four worker processes are
+    spared: ``gaitopt sweep`` of these 6 cases took 10.0 and 10.7 s of CPU with ``--jobs 1``
+    against 16.4 and 12.7 s with ``--jobs 2`` (by turns, load 9-11)."""
     path = _optimization_sweep(tmp_path)
     env = {**os.environ, "PYTHONPATH": str(ROOT), "MPLBACKEND": "Agg"}
     whole = tmp_path / "whole"
@@ -516,7 +521,7 @@ def test_optimisation_sweep_interrupted_and_resumed(tmp_path):
     out = tmp_path / "out"
     cases = partial_path(out) / "cases"
     proc = subprocess.Popen([sys.executable, "-m", "gaitopt.cli", "sweep", str(path),
-                             "--quiet", "--jobs", "2", "--out", str(out)],
+                             "--quiet", "--jobs", "1", "--out", str(out)],
                             env={**env, "GAITOPT_RUN_TOKEN": "first"}, cwd=tmp_path)
     deadline = time.monotonic() + 300
     while len(list(cases.glob("*.json"))) < 2 and proc.poll() is None:
@@ -530,7 +535,7 @@ def test_optimisation_sweep_interrupted_and_resumed(tmp_path):
     stored = len(list(cases.glob("*.json")))
     assert 2 <= stored < 6
     subprocess.run([sys.executable, "-m", "gaitopt.cli", "sweep", str(path), "--quiet",
-                    "--jobs", "2", "--out", str(out), "--resume"],
+                    "--jobs", "1", "--out", str(out), "--resume"],
                    env={**env, "GAITOPT_RUN_TOKEN": "second"}, check=True, cwd=tmp_path)
     assert not partial_path(out).exists()
     runs = [json.loads(p.read_text())["run"] for p in sorted((out / "cases").glob("*.json"))]
