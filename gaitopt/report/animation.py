@@ -547,6 +547,13 @@ class _Blitter:
     canvas: the pixels a full redraw gives (``tests/test_cli_animate.py`` checks it) at the
     cost of a few lines instead of the whole figure with its tick labels and text layout.
 
+    The static artists drawn after the last moving one (the *tail*: the legend) are drawn
+    once, onto the background, and their box of pixels kept. A frame whose robots, spines
+    and clock left that box as it was in the background gets the kept box pasted in, which
+    is what drawing the tail there again would give; only a frame that drew into the box
+    draws the tail. Drawing the legend was about two thirds of a blitted frame's CPU (its
+    text and boxes laid out again each time).
+
     Valid only while the axes' limits and the figure stay put (:func:`animate_race`).
     """
 
@@ -559,13 +566,43 @@ class _Blitter:
         moving_ids = {id(a) for a in moving}
         if not moving_ids or not moving_ids <= {id(a) for a in order}:
             raise ValueError("_Blitter: the moving artists must be children of the axes")
-        first = min(i for i, a in enumerate(order) if id(a) in moving_ids)
-        self.foreground = order[first:]
-        for artist in self.foreground:
+        moving_at = [i for i, a in enumerate(order) if id(a) in moving_ids]
+        self.foreground = order[moving_at[0]: moving_at[-1] + 1]
+        self.tail = order[moving_at[-1] + 1:]
+        for artist in self.foreground + self.tail:
             artist.set_animated(True)
         self.canvas = fig.canvas
         self.canvas.draw()
         self.background = self.canvas.copy_from_bbox(fig.bbox)
+        self.box = (slice(0, 0), slice(0, 0))
+        if self.tail:
+            background = np.asarray(self.canvas.buffer_rgba()).copy()
+            renderer = self.canvas.get_renderer()
+            for artist in self.tail:
+                artist.draw(renderer)
+            self.box = self._pixel_box(self.tail, renderer, background.shape[:2])
+            self.under_tail = background[self.box]
+            self.tail_drawn = np.asarray(self.canvas.buffer_rgba())[self.box].copy()
+            self.canvas.restore_region(self.background)
+
+    @staticmethod
+    def _pixel_box(artists: Sequence[Artist], renderer,
+                   shape: tuple[int, int]) -> tuple[slice, slice]:
+        """The rows and columns of the canvas's buffer (top row first) that hold the artists'
+        pixels: their window extents grown by 2 px, for antialiasing, and the rounding. An
+        artist that draws nothing (hidden, or the axes' empty titles: an extent of no area
+        at the top of the axes) adds nothing."""
+        from matplotlib.transforms import Bbox
+
+        height, width = shape
+        extents = [e for e in (a.get_window_extent(renderer) for a in artists if a.get_visible())
+                   if e.width > 0 and e.height > 0]
+        if not extents:
+            return slice(0, 0), slice(0, 0)
+        box = Bbox.union(extents)
+        x0, x1 = max(0, math.floor(box.x0) - 2), min(width, math.ceil(box.x1) + 2)
+        y0, y1 = max(0, math.floor(box.y0) - 2), min(height, math.ceil(box.y1) + 2)
+        return slice(height - y1, height - y0), slice(x0, x1)
 
     def frame(self) -> np.ndarray:
         """The current frame: uint8, shape (height, width, 4), RGBA, a view of the canvas
@@ -574,7 +611,14 @@ class _Blitter:
         renderer = self.canvas.get_renderer()
         for artist in self.foreground:
             artist.draw(renderer)
-        return np.asarray(self.canvas.buffer_rgba())
+        pixels = np.asarray(self.canvas.buffer_rgba())
+        if self.tail:
+            if np.array_equal(pixels[self.box], self.under_tail):
+                pixels[self.box] = self.tail_drawn      # what drawing the tail gives there
+            else:
+                for artist in self.tail:
+                    artist.draw(renderer)
+        return pixels
 
 
 def _gif_frame(rgba: np.ndarray) -> Image.Image:
