@@ -541,17 +541,18 @@ class _Blitter:
     frame) draws the figure's patch, then the axes' children sorted by zorder (stable, in the
     order they were added): the axis (grid, ticks, labels), the lines, the spines, the texts,
     the legend. Here everything from the first moving artist of that order onward (the
-    *foreground*: the robots, but also the spines, the clock and the legend above them) is set
-    animated, so that ``canvas.draw()`` renders the rest once as the background. A frame
-    restores the background and draws the foreground on it, in the same order, then reads the
-    canvas: the pixels a full redraw gives (``tests/test_cli_animate.py`` checks it) at the
-    cost of a few lines instead of the whole figure with its tick labels and text layout.
+    *foreground*: the robots, but also the spines and the clock between them, and the *tail*
+    below) is set animated, so that ``canvas.draw()`` renders the rest once as the
+    background. A frame restores the background and draws the foreground on it, in the same
+    order, then reads the canvas: the pixels a full redraw gives (``tests/test_cli_animate.py``
+    checks it) at the cost of a few lines instead of the whole figure with its tick labels
+    and text layout.
 
     The static artists drawn after the last moving one (the *tail*: the legend) are drawn
-    once, onto the background, and their box of pixels kept. A frame whose robots, spines
-    and clock left that box as it was in the background gets the kept box pasted in, which
-    is what drawing the tail there again would give; only a frame that drew into the box
-    draws the tail. Drawing the legend was about two thirds of a blitted frame's CPU (its
+    once, onto a copy of the background, and their box of pixels kept. A frame whose robots,
+    spines and clock left that box as it was in the background gets the kept box pasted in,
+    which is what drawing the tail there again would give; only a frame that drew into the
+    box draws the tail. Drawing the legend was about two thirds of a blitted frame's CPU (its
     text and boxes laid out again each time).
 
     Valid only while the axes' limits and the figure stay put (:func:`animate_race`).
@@ -595,8 +596,8 @@ class _Blitter:
         from matplotlib.transforms import Bbox
 
         height, width = shape
-        extents = [e for e in (a.get_window_extent(renderer) for a in artists if a.get_visible())
-                   if e.width > 0 and e.height > 0]
+        extents = [a.get_window_extent(renderer) for a in artists if a.get_visible()]
+        extents = [e for e in extents if e.width > 0 and e.height > 0]
         if not extents:
             return slice(0, 0), slice(0, 0)
         box = Bbox.union(extents)
