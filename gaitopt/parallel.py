@@ -57,7 +57,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterator, Literal
 
-from . import __version__, interrupt
+from . import __version__, forked_server, interrupt
 from .serialize import dumps
 
 CONNECT_TIMEOUT = 5.0           # s to reach an existing Dask scheduler (the requirement: an
@@ -597,11 +597,31 @@ def start_forkserver(environ: dict[str, Any]) -> None:
         multiprocessing.get_context("forkserver").set_forkserver_preload(
             list(FORKSERVER_PRELOAD))
         before = getattr(server, "_forkserver_pid", 0)
-        # (a server being ended by end_forkserver's thread is waited for here, then a new
-        # one started: a new pid, which is then gaitopt's to end)
-        multiprocessing.forkserver.ensure_running()
+        if not _server_running(server) and forked_server.can_fork():
+            forked_server.start(server)     # (a fork of this process: gaitopt.forked_server)
+        else:
+            # (a server being ended by end_forkserver's thread is waited for here, then a
+            # new one started: a new pid, which is then gaitopt's to end)
+            multiprocessing.forkserver.ensure_running()
         if getattr(server, "_forkserver_pid", 0) != before:
             _ForkserverUse.started = True
+
+
+def _server_running(server: multiprocessing.forkserver.ForkServer) -> bool:
+    """Whether ``server`` has a live process; a dead one's registration is cleared (as the
+    standard library's ``ensure_running`` clears it before starting another)."""
+    pid = getattr(server, "_forkserver_pid", None)
+    if pid is None:
+        return False
+    try:
+        if os.waitpid(pid, os.WNOHANG)[0] == 0:
+            return True
+    except ChildProcessError:
+        pass
+    with contextlib.suppress(OSError, TypeError):
+        os.close(server._forkserver_alive_fd)
+    server._forkserver_address = server._forkserver_alive_fd = server._forkserver_pid = None
+    return False
 
 
 def prestart_forkserver() -> None:
@@ -731,6 +751,10 @@ class Workers:
         self._closing: threading.Thread | None = None
         self._starting: threading.Thread | None = None
         self._closed = False
+        if backend.kind == "dask" and backend.scheduler is None:
+            # A LocalCluster's forkserver starts here, in the caller's thread: while it is
+            # the only one, the server is forked from this process (gaitopt.forked_server).
+            prestart_forkserver()
         if backend.kind != "serial":
             self._starting = threading.Thread(target=self._start, daemon=True,
                                               name="gaitopt-workers-start")
