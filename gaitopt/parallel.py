@@ -98,19 +98,23 @@ LOCAL_CLUSTER_CONFIG = {"distributed.worker.profile.enabled": False,
 # How the nannies start their worker processes: forked from one server process (the
 # standard library's forkserver) that imports FORKSERVER_PRELOAD once, not spawned (a fresh
 # interpreter per worker, each importing distributed and gaitopt.cases: ~1.5 s of CPU). The
-# server is itself a fresh interpreter, started first, before this process imports
-# distributed (:func:`start_forkserver`), with Dask's pre-spawn environment
-# (OMP_NUM_THREADS, OPENBLAS_NUM_THREADS = 1): it holds one thread
-# when it forks (checked by tests/test_studies.py), so a worker inherits no lock held by
-# another thread, which forking this process (threads: the workers' start, Dask's event
-# loop, gcc's compile threads) could not promise ("fork"). A worker loads the compiled
-# functions from the disk cache itself, after the fork. The server is ended when the last
-# of this process's LocalClusters closes (:func:`end_forkserver`), and exits with this
-# interpreter if that close never comes (Python's own rule: it exits when its parent does,
-# killed or not); a later LocalCluster starts a fresh one. (A
-# worker the nanny starts again after a loss is spawned: Dask reads the method as it starts
-# each process, after the cluster's start has left these settings; it preloads
-# gaitopt.cases as Dask's preload.)
+# server is started first, before this process imports distributed
+# (:func:`start_forkserver`, from :class:`Workers` in the caller's thread): a fork of this
+# process while it runs one Python thread (:mod:`gaitopt.forked_server`: gaitopt.cases and
+# the compiled functions already loaded, distributed left to import), else a fresh
+# interpreter; with Dask's pre-spawn environment (OMP_NUM_THREADS, OPENBLAS_NUM_THREADS =
+# 1: for the libraries loaded after the fork; numpy's OpenBLAS in a server forked from this
+# process keeps this one's setting, as the pool's workers do). It holds one thread when it
+# forks (checked by tests/test_studies.py), so a worker inherits no lock held by another
+# thread, which Dask's "fork" (the nannies forking this process while its threads run: the
+# workers' start, Dask's event loop, gcc's compile threads) could not promise. A worker
+# loads the compiled functions from the disk cache itself if the server does not hold them.
+# The server is ended when the last of this process's LocalClusters closes
+# (:func:`end_forkserver`), and exits with this interpreter if that close never comes
+# (Python's own rule: it exits when its parent does, killed or not); a later LocalCluster
+# starts a new one. (A worker the nanny starts again after a loss is spawned: Dask reads
+# the method as it starts each process, after the cluster's start has left these settings;
+# it preloads gaitopt.cases as Dask's preload.)
 FORKSERVER_PRELOAD = ("distributed", *WORKER_PRELOAD)
 # The scheduler's HTTP server (Dask starts one even without a dashboard: its health and
 # metrics routes) listens on a free port of the loopback interface, not on Dask's default
