@@ -9,8 +9,10 @@ scheduler, the nannies and the worker processes with their preload, ``distribute
 included); the first round trip (one trivial case of gaitopt.cases per worker: a pool
 worker imports gaitopt.cases for it, a Dask worker has it preloaded); and the close (the
 forkserver's own exit after it runs in a thread: :func:`gaitopt.parallel.end_forkserver`),
-and the CPU time all its processes took for it (this one's, the pool's workers', the
-forkserver's with its workers'). The settings are run alternated, ``--repeat`` times each
+the CPU time all its processes took for it (this one's, the pool's workers', the
+forkserver's with its workers') and, for the forkserver, its own CPU time by then (its
+imports, the chain its workers wait for: a pool worker's counterpart is its import of
+gaitopt.cases, in the first round trip). The settings are run alternated, ``--repeat`` times each
 (the best shown: other processes on a shared machine only add time), and Dask's worker
 start method three ways: ``forkserver`` (gaitopt's: the server forked from this process,
 :mod:`gaitopt.forked_server`), ``forkserver, fresh`` (the standard library's server, a
@@ -59,6 +61,12 @@ def cpu_all():
     own, kids = (resource.getrusage(w) for w in (resource.RUSAGE_SELF,
                                                    resource.RUSAGE_CHILDREN))
     return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+
+def server_cpu(_):
+    # the CPU time the worker's forkserver (its parent) has taken so far [s]: its imports
+    import os
+    stat = open(f"/proc/{os.getppid()}/stat").read().rsplit(")", 1)[1].split()
+    return {"cpu": (int(stat[11]) + int(stat[12])) / os.sysconf("SC_CLK_TCK")}
 
 def sleep_case(seconds):
     import os
@@ -109,11 +117,15 @@ if __name__ == "__main__":
     run_tasks([Task(f"t{i}", per_distance, figures) for i in range(jobs)], backend,
               workers=workers)
     t2 = time.perf_counter()
+    server = {} if method != "forkserver" else {"forkserver's CPU": run_tasks(
+        [Task("server", server_cpu, None)], backend, workers=workers)["server"]["cpu"]}
+    asked = time.perf_counter() - t2             # (not timed: a question of this profile's)
     workers.close()
     t3 = time.perf_counter()
     parallel.forkserver_ended()      # (reaped: its CPU and its workers' are counted)
-    print(json.dumps({"start": t1 - t0, "first round trip": t2 - t1, "close": t3 - t2,
-                      "total": t3 - t0, "CPU, all processes": cpu_all() - c0}))
+    print(json.dumps({"start": t1 - t0, "first round trip": t2 - t1,
+                      "close": t3 - t2 - asked, "total": t3 - t0 - asked,
+                      "CPU, all processes": cpu_all() - c0, **server}))
 """
 
 
