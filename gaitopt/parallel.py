@@ -110,12 +110,17 @@ LOCAL_CLUSTER_CONFIG = {"distributed.worker.profile.enabled": False,
 # workers' start, Dask's event loop, gcc's compile threads) could not promise. A worker
 # loads the compiled functions from the disk cache itself if the server does not hold them.
 # The server is ended when the last of this process's LocalClusters closes
-# (:func:`end_forkserver`), and exits with this interpreter if that close never comes
-# (Python's own rule: it exits when its parent does, killed or not); a later LocalCluster
-# starts a new one. (A worker the nanny starts again after a loss is spawned: Dask reads
-# the method as it starts each process, after the cluster's start has left these settings;
-# it preloads gaitopt.cases as Dask's preload.)
+# (:func:`end_forkserver`; the variables set in this process's os.environ for it are then
+# set back, :func:`restore_environ`), and exits with this interpreter if that close never
+# comes (Python's own rule: it exits when its parent does, killed or not); a later
+# LocalCluster starts a new one. (A worker the nanny starts again after a loss is spawned:
+# Dask reads the method as it starts each process, after the cluster's start has left these
+# settings; it preloads gaitopt.cases as Dask's preload.)
 FORKSERVER_PRELOAD = ("distributed", *WORKER_PRELOAD)
+# What else Dask's nannies set in this process's os.environ (and never set back): the mark
+# of the process whose children set their process titles (distributed.proctitle), its pid.
+# Set back with the pre-spawn environment after the last cluster (:func:`restore_environ`).
+NANNY_ENVIRON = ("__DASK_PARENT_PID",)
 # The scheduler's HTTP server (Dask starts one even without a dashboard: its health and
 # metrics routes) listens on a free port of the loopback interface, not on Dask's default
 # 8787: when another program holds 8787, Dask would warn on stderr ("Port 8787 is already in
@@ -464,15 +469,9 @@ class _Dask:
                     dask.config.get(SPAWN_ENVIRON, {}))}
                 if forked and (server_environ(settings[SPAWN_ENVIRON])
                                != server_environ(guess)):
-                    end_forkserver()
+                    end_forkserver()             # (the guess's variables set back with it)
                     forked = False
                     forkserver_ended()
-                    # (the guess's variables undone, then the user's environment set)
-                    for k, v in _ForkserverUse.environ_before.items():
-                        if v is None:
-                            os.environ.pop(k, None)
-                        else:
-                            os.environ[k] = v
                     start_forkserver(settings[SPAWN_ENVIRON])
                     forked = True
                 from distributed import Client, LocalCluster
@@ -555,7 +554,12 @@ def distributed_defaults() -> dict[str, Any]:
 
 def default_spawn_environ() -> dict[str, Any]:
     """The nannies' pre-spawn environment as distributed's defaults give it (before a user's
-    Dask configuration, which :class:`_Dask` checks once dask is imported)."""
+    Dask configuration, which :class:`_Dask` checks once dask is imported).
+
+    (Why a guess, not dask's configuration itself: importing dask first delays the server's
+    spawn by 0.11 s of CPU, 0.3-0.5 s at a load average of 9-10, measured with
+    benchmarks/profile_forkserver_spawn.py; on a quiet machine the server's imports are the
+    longest chain of a start of ~1 s, README "Performance".)"""
     defaults = distributed_defaults()
     with contextlib.suppress(AttributeError, KeyError, TypeError):
         return dict(defaults["distributed"]["nanny"]["pre-spawn-environ"])
@@ -565,7 +569,8 @@ def default_spawn_environ() -> dict[str, Any]:
 class _ForkserverUse:
     """Who uses this process's forkserver: how many of gaitopt's LocalClusters are open, and
     whether gaitopt started the server (and with which preload it found the context), so
-    that the last cluster's close ends a server gaitopt started and leaves anyone else's."""
+    that the last cluster's close ends a server gaitopt started and leaves anyone else's;
+    and which variables of ``os.environ`` were set, over what (:func:`restore_environ`)."""
 
     lock = threading.Lock()
     clusters = 0
@@ -573,7 +578,8 @@ class _ForkserverUse:
     preload: list[str] | None = None
     ending: threading.Thread | None = None
     reserved = False                 # started by prestart_forkserver, for the next cluster
-    environ_before: dict[str, str | None] = {}    # os.environ's values the start replaced
+    environ_before: dict[str, str | None] = {}    # os.environ's values the starts replaced
+    environ_set: dict[str, str] = {}              # and the values they set
 
 
 def start_forkserver(environ: dict[str, Any]) -> None:
@@ -596,7 +602,9 @@ def start_forkserver(environ: dict[str, Any]) -> None:
             if _ForkserverUse.clusters == 1:
                 _ForkserverUse.preload = list(getattr(server, "_preload_modules",
                                                       ["__main__"]))
-                _ForkserverUse.environ_before = {k: os.environ.get(k) for k in env}
+        for k, v in {**env, **dict.fromkeys(NANNY_ENVIRON, str(os.getpid()))}.items():
+            _ForkserverUse.environ_before.setdefault(k, os.environ.get(k))
+            _ForkserverUse.environ_set[k] = v
         os.environ.update(env)
         multiprocessing.get_context("forkserver").set_forkserver_preload(
             list(FORKSERVER_PRELOAD))
@@ -644,8 +652,9 @@ def prestart_forkserver() -> None:
 
 def server_environ(environ: dict[str, Any]) -> dict[str, str]:
     """The environment the forkserver is started with, from the nannies' pre-spawn
-    environment (as the nanny sets it: strings, PYTHONHASHSEED 6640 unless given)."""
-    env = {k: str(v) for k, v in environ.items()}
+    environment (as the nanny sets it: strings, a variable configured as None left out,
+    PYTHONHASHSEED 6640 unless given)."""
+    env = {k: str(v) for k, v in environ.items() if v is not None}
     if env.get("PYTHONHASHSEED") in (None, "0"):
         env["PYTHONHASHSEED"] = "6640"
     return env
@@ -667,7 +676,10 @@ def end_forkserver() -> None:
     server = multiprocessing.forkserver._forkserver
     with _ForkserverUse.lock:
         _ForkserverUse.clusters = max(0, _ForkserverUse.clusters - 1)
-        if _ForkserverUse.clusters or not _ForkserverUse.started:
+        if _ForkserverUse.clusters:
+            return
+        restore_environ()
+        if not _ForkserverUse.started:
             return
         _ForkserverUse.started = False
         stop = getattr(server, "_stop", None)
@@ -683,6 +695,25 @@ def end_forkserver() -> None:
         _ForkserverUse.ending = threading.Thread(target=end, daemon=True,
                                                  name="gaitopt-forkserver-end")
         _ForkserverUse.ending.start()
+
+
+def restore_environ() -> None:
+    """Set back the variables of ``os.environ`` that :func:`start_forkserver` and the
+    clusters' nannies set (the pre-spawn environment: PYTHONHASHSEED, OMP_NUM_THREADS, ...;
+    :data:`NANNY_ENVIRON`), each only if it still has the value they set: a library caller's
+    environment is as it was after the last cluster, and a variable the caller has set since
+    is theirs. (A nanny sets the same values before each worker it starts and never sets
+    them back; a nanny of a cluster not gaitopt's sets them again before its next worker.)
+    Called with :attr:`_ForkserverUse.lock` held."""
+    for k, ours in _ForkserverUse.environ_set.items():
+        if os.environ.get(k) != ours:
+            continue                               # (changed since: not ours to undo)
+        before = _ForkserverUse.environ_before.get(k)
+        if before is None:
+            del os.environ[k]
+        else:
+            os.environ[k] = before
+    _ForkserverUse.environ_before, _ForkserverUse.environ_set = {}, {}
 
 
 def forkserver_ended(timeout: float | None = None) -> bool:

@@ -16,6 +16,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 from types import SimpleNamespace
@@ -24,6 +25,7 @@ import pytest
 import yaml
 
 import gaitopt.parallel as parallel
+import gaitopt.studies as studies
 from gaitopt.cli import main
 from gaitopt.parallel import (WORKER_PRELOAD, Backend, CaseStore, PartialError, Task,
                               Workers, copy_cases, forkserver_ended, partial_folder,
@@ -315,13 +317,17 @@ if __name__ == "__main__":
     backend = Backend("dask", 1)
     with Workers(backend) as workers:
         print(run_tasks([Task("omp", _omp, {})], backend, workers=workers)["omp"]["omp"])
+    import os
+    print(os.environ.get("OMP_NUM_THREADS"))
 """
 
 
 def test_a_users_dask_configuration_reaches_the_forked_workers(tmp_path):
     """The forkserver starts with distributed's default pre-spawn environment before dask is
     imported (gaitopt.parallel._Dask); a user's Dask configuration that changes it starts
-    the server again with theirs: the workers see OMP_NUM_THREADS as configured."""
+    the server again with theirs: the workers see OMP_NUM_THREADS as configured, and after
+    the run the script's own environment has none again (the guess's and the user's values
+    both set back)."""
     (tmp_path / "config").mkdir()
     (tmp_path / "config" / "mine.yaml").write_text(
         "distributed:\n  nanny:\n    pre-spawn-environ:\n      OMP_NUM_THREADS: 2\n")
@@ -333,7 +339,39 @@ def test_a_users_dask_configuration_reaches_the_forked_workers(tmp_path):
     done = subprocess.run([sys.executable, str(script), str(ROOT)], capture_output=True,
                           text=True, timeout=120, env=env)
     assert done.returncode == 0, done.stderr
-    assert done.stdout.strip() == "2"
+    assert done.stdout.split() == ["2", "None"]
+
+
+def test_a_library_callers_environment_is_as_it_was_after_a_dask_run(monkeypatch):
+    """The forkserver's start sets Dask's pre-spawn environment in this process's os.environ
+    (as Dask's nannies do before each worker: PYTHONHASHSEED, OMP_NUM_THREADS, ..., and
+    their own __DASK_PARENT_PID); after
+    the last cluster closes, a library caller's os.environ is as it was before the run: a
+    variable it did not have is gone again, one it had has its value back, and one it set
+    itself while the cluster ran is kept. (Without gaitopt.parallel.restore_environ the
+    nannies' values stayed.)"""
+    for name in ("PYTHONHASHSEED", "OMP_NUM_THREADS", "MKL_NUM_THREADS", "__DASK_PARENT_PID"):
+        monkeypatch.delenv(name, raising=False)
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "3")
+    before = dict(os.environ)
+    backend = Backend("dask", 1)
+    with Workers(backend) as workers:
+        record = run_tasks([Task("omp", _omp, {})], backend, workers=workers)
+        assert (os.environ["OMP_NUM_THREADS"], os.environ["OPENBLAS_NUM_THREADS"]) == (
+            "1", "1")                       # (set in this process during the run)
+        os.environ["MKL_NUM_THREADS"] = "7"          # the caller's own, meanwhile
+    assert record["omp"]["omp"] == "1"
+    assert dict(os.environ) == {**before, "MKL_NUM_THREADS": "7"}
+
+
+def test_the_forkserver_environment_is_the_nannies():
+    """Dask's pre-spawn environment as its nanny sets it: strings, PYTHONHASHSEED 6640 unless
+    configured (0 counts as unset), and a variable configured as None left out (Dask's way
+    of not setting it), not set to the string 'None'."""
+    assert parallel.server_environ({"OMP_NUM_THREADS": 1, "MKL_NUM_THREADS": None}) == {
+        "OMP_NUM_THREADS": "1", "PYTHONHASHSEED": "6640"}
+    assert parallel.server_environ({"PYTHONHASHSEED": 0}) == {"PYTHONHASHSEED": "6640"}
+    assert parallel.server_environ({"PYTHONHASHSEED": 12}) == {"PYTHONHASHSEED": "12"}
 
 
 def test_a_local_cluster_says_nothing_when_port_8787_is_taken(tmp_path):
@@ -797,7 +835,9 @@ def test_the_final_run_begun_during_the_last_start_is_the_final_run():
     one start is left running, from the best optimum in so far (studies.EarlyFinalRun); it
     is kept only when the last start leaves that choice unchanged. Either way the final
     optimum is the one-process run's, to the last bit; an early run from another choice
-    than the final one is dropped, not returned."""
+    than the final one is dropped, not returned. (Which of the two happens here depends on
+    the order the starts finish in: that it is kept when it should be is tested below with
+    stubbed solves, test_the_early_final_run_is_kept_only_if_the_last_start_changes_nothing.)"""
     raw = _small(starts={"sample": "latin_hypercube", "count": 3, "seed": 0,
                          "over": ["gait.frequency", "gait.fin_phase"]})
     problem = problem_from_dict(raw, "multistart", ROOT)
@@ -813,6 +853,63 @@ def test_the_final_run_begun_during_the_last_start_is_the_final_run():
     early.start({**serial.records, OWN_GAIT: serial.own})
     assert early.result((dict(chosen[0]), chosen[1])) is None      # another record
     assert not early.kept
+
+
+class _InOrder:
+    """Workers whose executor hands back canned records one at a time, in a given order of
+    ids (the real run_tasks drives it): a multi-start's arrivals made deterministic."""
+
+    def __init__(self, backend: Backend, records: dict[str, dict], order: list[str]):
+        self.backend, self.records, self.order = backend, records, order
+        self.submitted: set[str] = set()
+
+    def executor(self) -> "_InOrder":
+        return self
+
+    def release(self) -> None:
+        pass
+
+    def submit(self, function, argument, key: str) -> str:
+        self.submitted.add(key)
+        return key
+
+    def wait_any(self, handles: list[str]):
+        key = next(k for k in self.order if k in handles)
+        yield key, self.records[key]
+
+
+@pytest.mark.parametrize("last, kept", [(-0.40, True), (-0.60, False)])
+def test_the_early_final_run_is_kept_only_if_the_last_start_changes_nothing(
+        monkeypatch, last, kept):
+    """run_multistart on workers begins the final run in a thread when one start is left
+    (studies.EarlyFinalRun), from the best optimum in so far (start0002's, -0.5). A last
+    start that is worse (-0.4) leaves that choice: the early run is the final run, the only
+    solve, and final_early says so. A better one (-0.6) changes it: the early run is
+    dropped and the final run solved again, in this thread, from the new choice. (Solves
+    stubbed: each returns where it started from and in which thread it ran.)"""
+    raw = _small(starts={"sample": "latin_hypercube", "count": 3, "seed": 0,
+                         "over": ["gait.frequency", "gait.fin_phase"]})
+    problem = problem_from_dict(raw, "multistart", ROOT)
+    solves: list[SimpleNamespace] = []
+
+    def solve(problem, stage=None, guess=None):
+        solves.append(SimpleNamespace(guess=guess, thread=threading.current_thread().name))
+        return solves[-1]
+
+    monkeypatch.setattr(studies, "optimize_run", solve)
+    monkeypatch.setattr(studies, "warm_start_of", lambda record, source: record["id"])
+    objectives = {OWN_GAIT: -0.1, "start0001": -0.3, "start0002": -0.5, "start0003": last}
+    records = {k: {"id": k, "status": "verified", "objective": f, "parameters": {}}
+               for k, f in objectives.items()}
+    backend = Backend("pool", 2)
+    workers = _InOrder(backend, records, list(objectives))
+    outcome = run_multistart(problem, backend, workers=workers)
+    assert workers.submitted == set(objectives)
+    best = "start0002" if kept else "start0003"
+    assert outcome.final_source == f"{best}'s optimum" and outcome.final.guess == best
+    assert outcome.wall_times["final_early"] is kept
+    assert [s.guess for s in solves] == (["start0002"] if kept else ["start0002", best])
+    assert outcome.final.thread == ("gaitopt-final-run" if kept else "MainThread")
 
 
 def test_multistart_line_pairs_each_runs_figures():
