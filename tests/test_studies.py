@@ -287,6 +287,33 @@ def test_a_jobs_forkserver_is_forked_from_the_job_while_it_runs_one_thread(tmp_p
             os.kill(r["server"], 0)
 
 
+IPOPT_LOADED = r"""
+import casadi
+from gaitopt.forked_server import can_fork
+
+before = can_fork()
+x = casadi.MX.sym("x")
+solver = casadi.nlpsol("s", "ipopt", {"x": x, "f": (x - 1) ** 2},
+                       {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes"})
+solver(x0=0)
+print(before, can_fork())
+"""
+
+
+@pytest.mark.skipif(sys.version_info >= (3, 12) or not Path("/proc/self/maps").exists(),
+                    reason="the server is forked on Linux before Python 3.12 only")
+def test_a_job_that_loaded_ipopt_gets_the_fresh_forkserver():
+    """CasADi's OpenBLAS (IPOPT's MUMPS) takes its thread count from the environment as it
+    loads: a job that has run IPOPT is not forked for the server (its workers would keep
+    the job's thread per core, not Dask's OPENBLAS_NUM_THREADS=1)."""
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT),
+                                                        os.environ.get("PYTHONPATH", "")])}
+    done = subprocess.run([sys.executable, "-c", IPOPT_LOADED], capture_output=True,
+                          text=True, timeout=120, env=env)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split()[-2:] == ["True", "False"]
+
+
 HELD_PORT = r"""
 import sys
 from gaitopt.cases import per_distance
