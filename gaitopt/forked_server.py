@@ -17,8 +17,9 @@ offload executor (a job that ran a LocalCluster before keeps one: the scheduler 
 in it; the child gets an executor of its own, :func:`_serve`). Native threads of OpenBLAS
 (numpy's and scipy's keep one each) are stopped and started again by OpenBLAS's own
 fork handlers, as for every ``multiprocessing`` "fork" on Linux (numpy's keeps this
-process's thread count in the workers, as the pool's spawned workers have it; a job that
-has loaded CasADi's, IPOPT's, gets the fresh server: :func:`_casadi_blas_loaded`). CPython 3.12 deprecates
+process's thread count in the workers, as the pool's spawned workers have it, and so does
+CasADi's; a job that has run IPOPT, whose MUMPS threads it, gets the fresh server:
+:func:`_ipopt_loaded`). CPython 3.12 deprecates
 forking a process with more than one native thread, so there, and wherever the standard
 library's ``forkserver.main`` is not the one this module calls (3.13 added a handshake) or
 ``os.fork`` is missing, :func:`can_fork` is False and the server is the standard library's
@@ -59,21 +60,23 @@ def can_fork() -> bool:
         return False
     if names != SERVER_MAIN or threading.current_thread() is not threading.main_thread():
         return False
-    if _casadi_blas_loaded():
+    if _ipopt_loaded():
         return False
     idle = _idle_offload_threads()
     return all(t is threading.main_thread() or t in idle for t in threading.enumerate())
 
 
-def _casadi_blas_loaded() -> bool:
-    """Whether CasADi's OpenBLAS (IPOPT's MUMPS: loaded with the first IPOPT solver) is
-    loaded here (True when that cannot be read: not Linux). It takes its thread count from
-    the environment as it loads: loaded here, it would keep this process's (a thread per
-    core) in forked workers instead of Dask's ``OPENBLAS_NUM_THREADS=1``, which changes
-    MUMPS's round-off, IPOPT's path and its CPU time (README, the 16-link cold start)."""
+def _ipopt_loaded() -> bool:
+    """Whether IPOPT (with its MUMPS) is loaded here (True when that cannot be read: not
+    Linux). MUMPS runs CasADi's OpenBLAS, which takes its thread count from the environment
+    as it loads (CasADi loads it with its first linear solver, a simulation's too): forked
+    once IPOPT has run here, workers would solve with the job's thread per core instead of
+    Dask's ``OPENBLAS_NUM_THREADS=1``, which changes MUMPS's round-off, IPOPT's path and
+    its CPU time (README, the 16-link cold start). A simulation's small QR solves were
+    measured alike either way (Fig. 8: every forked run's table the serial one's)."""
     try:
         with open("/proc/self/maps") as maps:
-            return any("casadi-tp-openblas" in line for line in maps)
+            return any("libcoinmumps" in line or "libipopt" in line for line in maps)
     except OSError:
         return True
 

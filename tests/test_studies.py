@@ -303,7 +303,7 @@ print(before, can_fork())
 @pytest.mark.skipif(sys.version_info >= (3, 12) or not Path("/proc/self/maps").exists(),
                     reason="the server is forked on Linux before Python 3.12 only")
 def test_a_job_that_loaded_ipopt_gets_the_fresh_forkserver():
-    """CasADi's OpenBLAS (IPOPT's MUMPS) takes its thread count from the environment as it
+    """CasADi's OpenBLAS in IPOPT's MUMPS takes its thread count from the environment as it
     loads: a job that has run IPOPT is not forked for the server (its workers would keep
     the job's thread per core, not Dask's OPENBLAS_NUM_THREADS=1)."""
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT),
