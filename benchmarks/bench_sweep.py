@@ -159,6 +159,8 @@ def main() -> None:
     parser.add_argument("--starts", type=int, default=16, help="sampled starts")
     parser.add_argument("--repeat", type=int, default=2,
                         help="runs of each parallel setting, alternated (the best shown)")
+    parser.add_argument("--sweep-only", action="store_true",
+                        help="the Fig. 8 sweep on 1 process, the pool and Dask only")
     args = parser.parse_args()
 
     sweep = load_sweep(args.problem)
@@ -201,6 +203,8 @@ def main() -> None:
     print(pairs("the Fig. 8 sweep's cases", ("pool", "Dask"), times)
           + f": Dask {min(times['Dask']) / min(times['pool']):.2f}x the pool's wall time "
           "(target <= 1.10)")
+    if args.sweep_only:
+        return
 
     with tempfile.TemporaryDirectory() as tmp:
         for r in range(args.repeat):
