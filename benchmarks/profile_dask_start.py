@@ -8,16 +8,11 @@ its workers), then times: importing ``distributed``; starting the workers
 scheduler, the nannies and the worker processes with their preload, ``distributed``'s import
 included); the first round trip (one trivial case of gaitopt.cases per worker: a pool
 worker imports gaitopt.cases for it, a Dask worker has it preloaded); and the close (the
-forkserver's own exit after it runs in a thread: :func:`gaitopt.parallel.end_forkserver`),
-the CPU time all its processes took for it (this one's, the pool's workers', the
-forkserver's with its workers') and, for the forkserver, its own CPU time by then (its
-imports, the chain its workers wait for: a pool worker's counterpart is its import of
-gaitopt.cases, in the first round trip). The settings are run alternated, ``--repeat`` times each
-(the best shown: other processes on a shared machine only add time), and Dask's worker
-start method three ways: ``forkserver`` (gaitopt's: the server forked from this process,
-:mod:`gaitopt.forked_server`), ``forkserver, fresh`` (the standard library's server, a
-fresh interpreter importing the preload) and ``spawn`` (Dask's default). The importing of
-``distributed`` is timed in a process of its own (a second import costs nothing).
+forkserver's own exit after it runs in a thread: :func:`gaitopt.parallel.end_forkserver`). The
+settings are run alternated, ``--repeat`` times each (the best shown: other processes on a
+shared machine only add time), and Dask's worker start method both ways: ``forkserver``
+(gaitopt's) and ``spawn`` (Dask's default). The importing of ``distributed`` is timed in a
+process of its own (a second import costs nothing).
 
 Then Dask's own CPU time while the workers run cases that sleep (20 cases of 1 s on the
 workers, so that whatever CPU is used is Dask's: the event loops' ticks, the monitors, the
@@ -54,20 +49,6 @@ def cpu():
     r = resource.getrusage(resource.RUSAGE_SELF)
     return r.ru_utime + r.ru_stime
 
-def cpu_all():
-    # CPU time of this process and its reaped children (the pool's workers; the
-    # forkserver, with the workers it reaped) [s]
-    import resource
-    own, kids = (resource.getrusage(w) for w in (resource.RUSAGE_SELF,
-                                                   resource.RUSAGE_CHILDREN))
-    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
-
-def server_cpu(_):
-    # the CPU time the worker's forkserver (its parent) has taken so far [s]: its imports
-    import os
-    stat = open(f"/proc/{os.getppid()}/stat").read().rsplit(")", 1)[1].split()
-    return {"cpu": (int(stat[11]) + int(stat[12])) / os.sysconf("SC_CLK_TCK")}
-
 def sleep_case(seconds):
     import os
     time.sleep(seconds)
@@ -102,14 +83,9 @@ if __name__ == "__main__":
         print(json.dumps(chores(Backend("dask", jobs))))
         sys.exit()
     if kind == "dask":
-        if method == "forkserver, fresh":     # (the standard library's own server)
-            import gaitopt.forked_server
-            gaitopt.forked_server.can_fork = lambda: False
-            method = "forkserver"
         parallel.LOCAL_CLUSTER_CONFIG["distributed.worker.multiprocessing-method"] = method
     backend = Backend(kind, jobs)
     figures = {"forward_speed": 0.0, "energy_per_cycle": 0.0, "frequency": 1.0}
-    c0 = cpu_all()
     t0 = time.perf_counter()
     workers = Workers(backend)
     workers.executor()
@@ -117,15 +93,10 @@ if __name__ == "__main__":
     run_tasks([Task(f"t{i}", per_distance, figures) for i in range(jobs)], backend,
               workers=workers)
     t2 = time.perf_counter()
-    server = {} if method != "forkserver" else {"forkserver's CPU": run_tasks(
-        [Task("server", server_cpu, None)], backend, workers=workers)["server"]["cpu"]}
-    asked = time.perf_counter() - t2             # (not timed: a question of this profile's)
     workers.close()
     t3 = time.perf_counter()
-    parallel.forkserver_ended()      # (reaped: its CPU and its workers' are counted)
-    print(json.dumps({"start": t1 - t0, "first round trip": t2 - t1,
-                      "close": t3 - t2 - asked, "total": t3 - t0 - asked,
-                      "CPU, all processes": cpu_all() - c0, **server}))
+    print(json.dumps({"start": t1 - t0, "first round trip": t2 - t1, "close": t3 - t2,
+                      "total": t3 - t0}))
 """
 
 
@@ -143,7 +114,7 @@ def main() -> None:
     parser.add_argument("--jobs", type=int, default=2)
     args = parser.parse_args()
     settings = [("dask", "import"), ("pool", "spawn"), ("dask", "forkserver"),
-                ("dask", "forkserver, fresh"), ("dask", "spawn")]
+                ("dask", "spawn")]
     runs: dict[tuple[str, str], list[dict[str, float]]] = {s: [] for s in settings}
     print(f"load average before: {os.getloadavg()[0]:.2f}")
     for _ in range(args.repeat):
@@ -155,7 +126,7 @@ def main() -> None:
         best = {k: min(r[k] for r in rs) for k in rs[0]}
         name = "import distributed" if method == "import" else \
             ("process pool" if kind == "pool" else f"Dask, {method}")
-        print(f"  {name:26s} " + "  ".join(f"{k} {v:.2f}" for k, v in best.items()))
+        print(f"  {name:20s} " + "  ".join(f"{k} {v:.2f}" for k, v in best.items()))
     print("Dask's chores while its workers sleep (20 cases of 1 s; best of "
           f"{args.repeat}):")
     chores = {m: [] for m in ("chores, Dask's defaults", "chores, gaitopt's")}

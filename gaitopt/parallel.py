@@ -57,7 +57,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterator, Literal
 
-from . import __version__, forked_server, interrupt
+from . import __version__, interrupt
 from .serialize import dumps
 
 CONNECT_TIMEOUT = 5.0           # s to reach an existing Dask scheduler (the requirement: an
@@ -98,24 +98,20 @@ LOCAL_CLUSTER_CONFIG = {"distributed.worker.profile.enabled": False,
 # How the nannies start their worker processes: forked from one server process (the
 # standard library's forkserver) that imports FORKSERVER_PRELOAD once, not spawned (a fresh
 # interpreter per worker, each importing distributed and gaitopt.cases: ~1.5 s of CPU). The
-# server is started first, before this process imports distributed
-# (:func:`start_forkserver`, from :class:`Workers` in the caller's thread): a fork of this
-# process while it runs one Python thread (:mod:`gaitopt.forked_server`: gaitopt.cases and
-# the compiled functions already loaded, distributed left to import), else a fresh
-# interpreter; with Dask's pre-spawn environment (OMP_NUM_THREADS, OPENBLAS_NUM_THREADS =
-# 1: for the libraries loaded after the fork; numpy's OpenBLAS in a server forked from this
-# process keeps this one's setting, as the pool's workers do). It holds one thread when it
-# forks (checked by tests/test_studies.py), so a worker inherits no lock held by another
-# thread, which Dask's "fork" (the nannies forking this process while its threads run: the
-# workers' start, Dask's event loop, gcc's compile threads) could not promise. A worker
-# loads the compiled functions from the disk cache itself if the server does not hold them.
-# The server is ended when the last of this process's LocalClusters closes
-# (:func:`end_forkserver`; the variables set in this process's os.environ for it are then
-# set back, :func:`restore_environ`), and exits with this interpreter if that close never
-# comes (Python's own rule: it exits when its parent does, killed or not); a later
-# LocalCluster starts a new one. (A worker the nanny starts again after a loss is spawned:
-# Dask reads the method as it starts each process, after the cluster's start has left these
-# settings; it preloads gaitopt.cases as Dask's preload.)
+# server is itself a fresh interpreter, started first, before this process imports
+# distributed (:func:`start_forkserver`), with Dask's pre-spawn environment
+# (OMP_NUM_THREADS, OPENBLAS_NUM_THREADS = 1): it holds one thread
+# when it forks (checked by tests/test_studies.py), so a worker inherits no lock held by
+# another thread, which forking this process (threads: the workers' start, Dask's event
+# loop, gcc's compile threads) could not promise ("fork"). A worker loads the compiled
+# functions from the disk cache itself, after the fork. The server is ended when the last
+# of this process's LocalClusters closes (:func:`end_forkserver`; the variables set in this
+# process's os.environ for it are then set back, :func:`restore_environ`), and exits with this
+# interpreter if that close never comes (Python's own rule: it exits when its parent does,
+# killed or not); a later LocalCluster starts a fresh one. (A
+# worker the nanny starts again after a loss is spawned: Dask reads the method as it starts
+# each process, after the cluster's start has left these settings; it preloads
+# gaitopt.cases as Dask's preload.)
 FORKSERVER_PRELOAD = ("distributed", *WORKER_PRELOAD)
 # What else Dask's nannies set in this process's os.environ (and never set back): the mark
 # of the process whose children set their process titles (distributed.proctitle), its pid.
@@ -609,31 +605,11 @@ def start_forkserver(environ: dict[str, Any]) -> None:
         multiprocessing.get_context("forkserver").set_forkserver_preload(
             list(FORKSERVER_PRELOAD))
         before = getattr(server, "_forkserver_pid", 0)
-        if not _server_running(server) and forked_server.can_fork():
-            forked_server.start(server)     # (a fork of this process: gaitopt.forked_server)
-        else:
-            # (a server being ended by end_forkserver's thread is waited for here, then a
-            # new one started: a new pid, which is then gaitopt's to end)
-            multiprocessing.forkserver.ensure_running()
+        # (a server being ended by end_forkserver's thread is waited for here, then a new
+        # one started: a new pid, which is then gaitopt's to end)
+        multiprocessing.forkserver.ensure_running()
         if getattr(server, "_forkserver_pid", 0) != before:
             _ForkserverUse.started = True
-
-
-def _server_running(server: multiprocessing.forkserver.ForkServer) -> bool:
-    """Whether ``server`` has a live process; a dead one's registration is cleared (as the
-    standard library's ``ensure_running`` clears it before starting another)."""
-    pid = getattr(server, "_forkserver_pid", None)
-    if pid is None:
-        return False
-    try:
-        if os.waitpid(pid, os.WNOHANG)[0] == 0:
-            return True
-    except ChildProcessError:
-        pass
-    with contextlib.suppress(OSError, TypeError):
-        os.close(server._forkserver_alive_fd)
-    server._forkserver_address = server._forkserver_alive_fd = server._forkserver_pid = None
-    return False
 
 
 def prestart_forkserver() -> None:
@@ -786,10 +762,6 @@ class Workers:
         self._closing: threading.Thread | None = None
         self._starting: threading.Thread | None = None
         self._closed = False
-        if backend.kind == "dask" and backend.scheduler is None:
-            # A LocalCluster's forkserver starts here, in the caller's thread: while it is
-            # the only one, the server is forked from this process (gaitopt.forked_server).
-            prestart_forkserver()
         if backend.kind != "serial":
             self._starting = threading.Thread(target=self._start, daemon=True,
                                               name="gaitopt-workers-start")

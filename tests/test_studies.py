@@ -179,6 +179,8 @@ def _worker_state(argument: dict) -> dict:
             "preloaded": [p.name for p in get_worker().preloads],
             "omp": os.environ.get("OMP_NUM_THREADS"),
             "profiler": dask.config.get("distributed.worker.profile.enabled"),
+            "forked by": ("forkserver" if b"forkserver" in (parent / "cmdline").read_bytes()
+                          else "another process"),
             "its threads": len(list((parent / "task").iterdir())),
             "worker": os.getpid(), "server": os.getppid()}
 
@@ -187,9 +189,8 @@ def test_local_cluster_workers_preload_and_keep_glibcs_malloc_defaults():
     """gaitopt's LocalCluster: workers start with gaitopt.cases imported, without Dask's
     MALLOC_TRIM_THRESHOLD_ (12 % more CPU per sweep case, gaitopt.parallel) and without the
     statistical profiler, the rest of Dask's worker environment kept (OMP_NUM_THREADS=1).
-    They are forked by the standard library's forkserver (this process's server, whichever
-    way it was started: gaitopt.forked_server), a process of one thread (no lock of another
-    thread inherited). Workers started ahead
+    They are forked by the standard library's forkserver, a process of one thread (no lock
+    of another thread inherited). Workers started ahead
     serve two run_tasks calls (one worker process for both), and once released take no more
     cases. The forkserver ends with the cluster's close (it used to live as long as this
     interpreter), and the context's preload is set back."""
@@ -199,7 +200,6 @@ def test_local_cluster_workers_preload_and_keep_glibcs_malloc_defaults():
     backend = Backend("dask", 1)
     with Workers(backend) as workers:
         first = run_tasks([Task("env", _worker_state, {})], backend, workers=workers)
-        serving = multiprocessing.forkserver._forkserver._forkserver_pid
         again = run_tasks([Task("again", _worker_state, {})], backend, workers=workers)
         workers.release()
         with pytest.raises(RuntimeError, match="released"):
@@ -207,111 +207,14 @@ def test_local_cluster_workers_preload_and_keep_glibcs_malloc_defaults():
         with pytest.raises(ValueError, match="workers of"):
             run_tasks([Task("other", _worker_state, {})], Backend("dask", 2), workers=workers)
     pid, server = first["env"].pop("worker"), first["env"].pop("server")
-    assert server == serving
     assert forkserver_ended(timeout=60)
     with pytest.raises(ProcessLookupError):
         os.kill(server, 0)                         # (ended and reaped, not a zombie)
     assert multiprocessing.forkserver._forkserver._preload_modules == preload
     assert first["env"] == {"status": "ok", "trim": None, "preloaded": list(WORKER_PRELOAD),
-                            "omp": "1", "profiler": False, "its threads": 1}
+                            "omp": "1", "profiler": False, "forked by": "forkserver",
+                            "its threads": 1}
     assert again["again"]["worker"] == pid
-
-
-def _forked_state(argument: dict) -> dict:
-    """A task reporting where its worker's forkserver came from: the server's parent, and
-    whether the worker holds what the job set in memory before it started the cluster
-    (``gaitopt.cases._job_mark``: only a server forked from the job has it); and a payload of
-    ``bytes`` (over distributed's 10 MiB offload threshold, the worker serialises it in its
-    offload executor's thread)."""
-    import gaitopt.cases
-
-    server = os.getppid()
-    stat = Path(f"/proc/{server}/stat").read_text().rsplit(")", 1)[1].split()
-    return {"status": "ok", "server": server, "server's parent": int(stat[1]),
-            "mark": getattr(gaitopt.cases, "_job_mark", None),
-            "payload": b"x" * argument["bytes"]}
-
-
-FORKED = r"""
-import json, os, sys, threading
-sys.path.insert(0, sys.argv[1])
-import gaitopt.cases
-from gaitopt.parallel import Backend, Task, Workers, forkserver_ended, run_tasks
-from tests.test_studies import _forked_state
-
-def run(size):
-    backend = Backend("dask", 1)
-    with Workers(backend) as workers:
-        record = run_tasks([Task("one", _forked_state, {"bytes": size})], backend,
-                           workers=workers)["one"]
-    assert forkserver_ended(timeout=60)
-    return {"server": record["server"], "server's parent": record["server's parent"],
-            "mark": record["mark"], "payload": len(record["payload"])}
-
-if __name__ == "__main__":
-    gaitopt.cases._job_mark = 42
-    runs = [run(1), run(11 * 2 ** 20)]
-    hold = threading.Event()
-    other = threading.Thread(target=hold.wait, daemon=True)
-    other.start()
-    runs.append(run(1))
-    hold.set()
-    print(json.dumps({"job": os.getpid(), "runs": runs}))
-"""
-
-
-def test_a_jobs_forkserver_is_forked_from_the_job_while_it_runs_one_thread(tmp_path):
-    """A job of one Python thread forks its LocalCluster's forkserver from itself
-    (gaitopt.forked_server): the workers hold what the job had in memory (a mark set before
-    the cluster), also for a second cluster in the same process (which then keeps
-    distributed's idle offload thread: the server gets an executor of its own, and a
-    worker's 11 MiB result, serialised in it, arrives); with another thread running the
-    server is the standard library's fresh interpreter (no mark), as it always was. Each
-    server is a child of the job and is gone after its cluster."""
-    script = tmp_path / "forked.py"
-    script.write_text(FORKED)
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT),
-                                                        os.environ.get("PYTHONPATH", "")])}
-    done = subprocess.run([sys.executable, str(script), str(ROOT)], capture_output=True,
-                          text=True, timeout=180, env=env)
-    assert done.returncode == 0, done.stderr
-    out = json.loads(done.stdout.strip().splitlines()[-1])
-    forked, again, fresh = out["runs"]
-    expected_mark = 42 if sys.version_info < (3, 12) else None      # (forked_server.can_fork)
-    assert forked["mark"] == again["mark"] == expected_mark and fresh["mark"] is None
-    assert again["payload"] == 11 * 2 ** 20
-    assert all(r["server's parent"] == out["job"] for r in out["runs"])
-    assert len({r["server"] for r in out["runs"]}) == 3
-    for r in out["runs"]:
-        with pytest.raises(ProcessLookupError):
-            os.kill(r["server"], 0)
-
-
-IPOPT_LOADED = r"""
-import casadi
-from gaitopt.forked_server import can_fork
-
-before = can_fork()
-x = casadi.MX.sym("x")
-solver = casadi.nlpsol("s", "ipopt", {"x": x, "f": (x - 1) ** 2},
-                       {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes"})
-solver(x0=0)
-print(before, can_fork())
-"""
-
-
-@pytest.mark.skipif(sys.version_info >= (3, 12) or not Path("/proc/self/maps").exists(),
-                    reason="the server is forked on Linux before Python 3.12 only")
-def test_a_job_that_loaded_ipopt_gets_the_fresh_forkserver():
-    """CasADi's OpenBLAS in IPOPT's MUMPS takes its thread count from the environment as it
-    loads: a job that has run IPOPT is not forked for the server (its workers would keep
-    the job's thread per core, not Dask's OPENBLAS_NUM_THREADS=1)."""
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT),
-                                                        os.environ.get("PYTHONPATH", "")])}
-    done = subprocess.run([sys.executable, "-c", IPOPT_LOADED], capture_output=True,
-                          text=True, timeout=120, env=env)
-    assert done.returncode == 0, done.stderr
-    assert done.stdout.split()[-2:] == ["True", "False"]
 
 
 HELD_PORT = r"""
@@ -455,9 +358,7 @@ def test_gaitopt_sweep_on_dask_prestarts_the_forkserver_and_ends_it(tmp_path):
                      "--out", str(tmp_path / "dask")]) == 0
     finally:
         parallel.prestart_forkserver, parallel.end_forkserver = prestart, end
-    # (the job's Workers ask again, as every Workers of a LocalCluster does: the server
-    # started first serves)
-    assert started and started[0] is not None and set(started) == set(ended) == {started[0]}
+    assert started and started[0] is not None and ended == started
     assert forkserver_ended(timeout=60)
     with pytest.raises(ProcessLookupError):
         os.kill(started[0], 0)
