@@ -183,41 +183,46 @@ def test_blitted_race_frames_are_the_full_redraw_pixel_for_pixel(result_dir):
             assert now.sum() > 50 and np.sum(before != now) > 20, k
 
 
-def test_blitted_frames_through_the_legend_are_the_full_redraw():
+@pytest.mark.parametrize("rc", [{}, {"legend.shadow": True}, {"patch.linewidth": 4.0}],
+                         ids=["defaults", "legend shadow", "wide edges"])
+def test_blitted_frames_through_the_legend_are_the_full_redraw(rc):
     """A line that sweeps across the axes passes under the legend in some frames and clear of
     it in others: the blitter pastes its kept legend pixels in the second kind only (the
     region check), draws the legend again in the first, and every frame equals savefig's
-    full redraw in every pixel (the same Agg calls onto the same background)."""
+    full redraw in every pixel (the same Agg calls onto the same background), also under a
+    user's matplotlibrc that draws beyond the legend's extent (its shadow, an edge wider than
+    the box's 2 px margin: 211 and 88 pixels differed when the box was the extent alone)."""
     import io
 
     import matplotlib as mpl
 
     from gaitopt.report.animation import DPI, _Blitter, _figure
 
-    fig = _figure(4.0, 2.0)
-    ax = fig.axes[0]
-    ax.set_xlim(0.0, 4.0)
-    ax.set_ylim(0.0, 2.0)
-    ax.plot([0.0, 4.0], [1.0, 1.0], color="0.5", label="still")
-    line, = ax.plot([], [], "-o", lw=3.0, color="C0", label="moving")
-    clock = ax.text(0.01, 0.97, "", transform=ax.transAxes, va="top")   # as a race's
-    ax.legend(loc="upper right", fontsize="small")
-    blitter = _Blitter(fig, [line, clock])
-    assert blitter.tail and blitter.tail[-1] is ax.get_legend()
-    rows, cols = blitter.box                  # the legend's box only, not the axes' titles
-    assert rows.stop - rows.start < 80 and cols.stop - cols.start < 150
-    legend_box = ax.get_legend().get_window_extent()
-    under = 0
-    with mpl.rc_context({"savefig.bbox": None}):
-        for x in np.linspace(0.2, 3.8, 9):                # left to right, under the legend
-            line.set_data([x - 0.2, x + 0.2], [1.85, 1.85])
-            clock.set_text(f"x = {x:.2f}")
-            under += bool(line.get_window_extent().overlaps(legend_box))
-            blitted = blitter.frame().copy()
-            buffer = io.BytesIO()
-            fig.savefig(buffer, format="rgba", dpi=DPI)
-            full = np.frombuffer(buffer.getvalue(), np.uint8).reshape(blitted.shape)
-            assert np.array_equal(blitted, full), f"x = {x}: " \
-                f"{np.any(blitted != full, axis=-1).sum()} pixels differ"
-    fig.clear()
-    assert 0 < under < 9          # both kinds of frame were drawn
+    with mpl.rc_context(rc):
+        fig = _figure(4.0, 2.0)
+        ax = fig.axes[0]
+        ax.set_xlim(0.0, 4.0)
+        ax.set_ylim(0.0, 2.0)
+        ax.plot([0.0, 4.0], [1.0, 1.0], color="0.5", label="still")
+        line, = ax.plot([], [], "-o", lw=3.0, color="C0", label="moving")
+        clock = ax.text(0.01, 0.97, "", transform=ax.transAxes, va="top")   # as a race's
+        ax.legend(loc="upper right", fontsize="small")
+        blitter = _Blitter(fig, [line, clock])
+        assert blitter.tail and blitter.tail[-1] is ax.get_legend()
+        rows, cols = blitter.box                  # the legend's box only, not the axes' titles
+        assert rows.stop - rows.start < 80 and cols.stop - cols.start < 150
+        legend_box = ax.get_legend().get_window_extent()
+        under = 0
+        with mpl.rc_context({"savefig.bbox": None}):
+            for x in np.linspace(0.2, 3.8, 9):                # left to right, under the legend
+                line.set_data([x - 0.2, x + 0.2], [1.85, 1.85])
+                clock.set_text(f"x = {x:.2f}")
+                under += bool(line.get_window_extent().overlaps(legend_box))
+                blitted = blitter.frame().copy()
+                buffer = io.BytesIO()
+                fig.savefig(buffer, format="rgba", dpi=DPI)
+                full = np.frombuffer(buffer.getvalue(), np.uint8).reshape(blitted.shape)
+                assert np.array_equal(blitted, full), f"x = {x}: " \
+                    f"{np.any(blitted != full, axis=-1).sum()} pixels differ"
+        fig.clear()
+        assert 0 < under < 9          # both kinds of frame were drawn

@@ -193,9 +193,7 @@ def compile_for(problem_file: Path, optimize: bool) -> None:
     problem = load_problem(problem_file)
     shared_simulator(build_model(Topology.of(problem.robot)))
     if optimize:
-        nlp, _ = build_nlp(problem)
-        with nlp.derivatives_in_background() as simulation_ready:
-            simulation_ready()
+        build_nlp(problem)[0].interval_derivatives()
 
 
 @dataclass

@@ -23,6 +23,7 @@ w(s) = w_guess + s (w_continued - w_guess): the objective for each s.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import hashlib
 import json
 import math
@@ -62,12 +63,15 @@ def problem_of(arg: str):
     return load_problem(arg)
 
 
-def counted_runs() -> dict[str, list]:
+@contextlib.contextmanager
+def counted_runs():
     """Wrap Simulator.run and the runs until steady (gaitopt.fromrest.settle, continued a
-    cycle at a time: one run however many calls of the simulator): caller -> [runs, samples,
-    CPU s of the simulator]."""
+    cycle at a time: one run however many calls of the simulator) for the block: yields
+    caller -> [runs, samples, CPU s of the simulator]; the originals are put back after it
+    (so a second problem's runs are not counted through two wrappers)."""
     calls: dict[str, list] = defaultdict(lambda: [0, 0, 0.0])
     run, settle = simulate.Simulator.run, fromrest.settle
+    bound = {module: module.settle for module in (startup, verify)}
     inside = []                                  # a settle under way: its runs are one
 
     def caller() -> str:
@@ -77,10 +81,11 @@ def counted_runs() -> dict[str, list]:
     def wrapped(self, x0, p, dt, n, *args, **kwargs):
         t = time.process_time()
         out = run(self, x0, p, dt, n, *args, **kwargs)
+        cpu = time.process_time() - t            # before the stack walk, which is not the run's
         entry = calls[caller()]
         entry[0] += 0 if inside else 1
         entry[1] += out.shape[1] - 1
-        entry[2] += time.process_time() - t
+        entry[2] += cpu
         return out
 
     def settled(*args, **kwargs):
@@ -92,18 +97,23 @@ def counted_runs() -> dict[str, list]:
             inside.pop()
 
     simulate.Simulator.run = wrapped
-    for module in (startup, verify):             # (each imported settle by name)
+    for module in bound:                         # (each imported settle by name)
         module.settle = settled
-    return calls
+    try:
+        yield calls
+    finally:
+        simulate.Simulator.run = run
+        for module, original in bound.items():
+            module.settle = original
 
 
 def census(problem) -> None:
-    calls = counted_runs()
     marks: list[tuple[float, str]] = []
-    t0 = time.process_time()
-    res = driver.run(problem, stage=lambda text: marks.append((time.process_time(),
-                                                               text.split(" (")[0])))
-    t1 = time.process_time()
+    with counted_runs() as calls:
+        t0 = time.process_time()
+        res = driver.run(problem, stage=lambda text: marks.append((time.process_time(),
+                                                                   text.split(" (")[0])))
+        t1 = time.process_time()
     spans: dict[str, float] = defaultdict(float)
     for (t, text), end in zip(marks, [m[0] for m in marks[1:]] + [t1]):
         spans[text] += end - t

@@ -581,28 +581,39 @@ class _Blitter:
             renderer = self.canvas.get_renderer()
             for artist in self.tail:
                 artist.draw(renderer)
-            self.box = self._pixel_box(self.tail, renderer, background.shape[:2])
+            drawn = np.asarray(self.canvas.buffer_rgba())
+            self.box = self._pixel_box(self.tail, renderer, background,
+                                       np.any(drawn != background, axis=-1))
             self.under_tail = background[self.box]
             self.tail_drawn = np.asarray(self.canvas.buffer_rgba())[self.box].copy()
             self.canvas.restore_region(self.background)
 
     @staticmethod
-    def _pixel_box(artists: Sequence[Artist], renderer,
-                   shape: tuple[int, int]) -> tuple[slice, slice]:
+    def _pixel_box(artists: Sequence[Artist], renderer, background: np.ndarray,
+                   changed: np.ndarray) -> tuple[slice, slice]:
         """The rows and columns of the canvas's buffer (top row first) that hold the artists'
-        pixels: their window extents grown by 2 px, for antialiasing, and the rounding. An
-        artist that draws nothing (hidden, or the axes' empty titles: an extent of no area
-        at the top of the axes) adds nothing."""
-        from matplotlib.transforms import Bbox
-
-        height, width = shape
-        extents = [a.get_window_extent(renderer) for a in artists if a.get_visible()]
-        extents = [e for e in extents if e.width > 0 and e.height > 0]
-        if not extents:
+        pixels: the box around both their window extents and the pixels their drawing changed
+        on the background, grown by 2 px for antialiasing and the rounding. The extents alone
+        miss what a user's matplotlibrc draws beyond them (a legend's shadow, an edge wider
+        than 2 px); the changed pixels alone miss what was drawn in the background's own
+        colour (a white legend box on white). An artist that draws nothing (hidden, or the
+        axes' empty titles: an extent of no area at the top of the axes) adds nothing."""
+        height, width = background.shape[:2]
+        boxes = []                               # (x0, x1, y0, y1), y up from the bottom
+        for e in (a.get_window_extent(renderer) for a in artists if a.get_visible()):
+            if e.width > 0 and e.height > 0:
+                boxes.append((math.floor(e.x0), math.ceil(e.x1),
+                              math.floor(e.y0), math.ceil(e.y1)))
+        rows, cols = np.nonzero(changed)
+        if rows.size:
+            boxes.append((int(cols.min()), int(cols.max()) + 1,
+                          height - int(rows.max()) - 1, height - int(rows.min())))
+        if not boxes:
             return slice(0, 0), slice(0, 0)
-        box = Bbox.union(extents)
-        x0, x1 = max(0, math.floor(box.x0) - 2), min(width, math.ceil(box.x1) + 2)
-        y0, y1 = max(0, math.floor(box.y0) - 2), min(height, math.ceil(box.y1) + 2)
+        x0 = max(0, min(b[0] for b in boxes) - 2)
+        x1 = min(width, max(b[1] for b in boxes) + 2)
+        y0 = max(0, min(b[2] for b in boxes) - 2)
+        y1 = min(height, max(b[3] for b in boxes) + 2)
         return slice(height - y1, height - y0), slice(x0, x1)
 
     def frame(self) -> np.ndarray:

@@ -165,41 +165,11 @@ def joints_figure(result: SimulationResult, title: str = "") -> Figure:
     return fig
 
 
-def lay_out_once(fig: Figure, dpi: float) -> None:
-    """Place a figure's axes with its layout engine once, at the ``dpi`` it will be saved at,
-    then fix them there.
-
-    ``savefig`` of a figure with a layout engine (``layout="constrained"``) draws it twice: a
-    pass without rendering that runs the layout, then the rendered one. That first pass costs
-    as much CPU as the second (about 0.15-0.3 s a figure here, each tick label laid out
-    again) and gives nothing that the layout engine alone does not. Running the engine
-    directly on an Agg canvas at the saving dpi puts the axes where that pass would (the
-    PNGs are identical, byte for byte: README "Figures' CPU"), and with the engine then
-    removed ``savefig`` draws once. A figure without an engine is left as it is.
-    """
-    engine = fig.get_layout_engine()
-    if engine is None:
-        return
-    import matplotlib as mpl
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-
-    fig.set_dpi(dpi)                 # text extents, so margins, depend on the dpi
-    FigureCanvasAgg(fig)             # the renderer the engine measures with (fig.canvas)
-    engine.execute(fig)
-    # No engine at all, so that the axes stay where this one put them: "none" would leave a
-    # placeholder engine, for which savefig still makes its pass without rendering, and None
-    # means the rc file's default engine unless both of these are off.
-    with mpl.rc_context({"figure.autolayout": False, "figure.constrained_layout.use": False}):
-        fig.set_layout_engine(None)
-
-
 def save_figure(fig: Figure, path: Path, dpi: int = DPI) -> Path:
-    """Write a figure as PNG (creating its folder) and release its memory; its layout is run
-    once (:func:`lay_out_once`)."""
+    """Write a figure as PNG (creating its folder) and release its memory."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     try:
-        lay_out_once(fig, dpi)
         fig.savefig(path, dpi=dpi)
     finally:
         fig.clear()
