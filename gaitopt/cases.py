@@ -30,7 +30,6 @@ from .shooting import N_BODY_STATES
 from .sweep import CASE_STEADY, CASE_WHOLE, ROBOTS, run_case
 
 
-
 def optimize_case(argument: dict[str, Any]) -> Record:
     """Optimise one problem mapping (in a worker); the record of its optimum.
 

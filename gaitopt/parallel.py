@@ -733,7 +733,8 @@ def _probe(address: str) -> None:
     try:
         number = int(port)
     except ValueError:
-        raise SchedulerError(f"{address}: --scheduler: expected tcp://HOST:PORT") from None
+        raise SchedulerError(f"{address}: --scheduler: expected tcp://HOST:PORT "
+                             f"(or HOST:PORT)") from None
     try:
         with socket.create_connection((host.strip("[]"), number), timeout=CONNECT_TIMEOUT):
             pass

@@ -206,23 +206,26 @@ def test_blitted_frames_through_the_legend_are_the_full_redraw(rc):
         ax.plot([0.0, 4.0], [1.0, 1.0], color="0.5", label="still")
         line, = ax.plot([], [], "-o", lw=3.0, color="C0", label="moving")
         clock = ax.text(0.01, 0.97, "", transform=ax.transAxes, va="top")   # as a race's
-        ax.legend(loc="upper right", fontsize="small")
+        # clear of the spines (a foreground artist: a box over one is never the background)
+        ax.legend(loc="upper right", bbox_to_anchor=(0.9, 0.95), fontsize="small")
         blitter = _Blitter(fig, [line, clock])
         assert blitter.tail and blitter.tail[-1] is ax.get_legend()
         rows, cols = blitter.box                  # the legend's box only, not the axes' titles
         assert rows.stop - rows.start < 80 and cols.stop - cols.start < 150
-        legend_box = ax.get_legend().get_window_extent()
-        under = 0
+        legend = ax.get_legend()
+        draws, redrawn = [], 0                    # the legend's draws; frames that drew it
+        legend.draw = lambda renderer, draw=legend.draw: (draws.append(1), draw(renderer))[1]
         with mpl.rc_context({"savefig.bbox": None}):
             for x in np.linspace(0.2, 3.8, 9):                # left to right, under the legend
                 line.set_data([x - 0.2, x + 0.2], [1.85, 1.85])
                 clock.set_text(f"x = {x:.2f}")
-                under += bool(line.get_window_extent().overlaps(legend_box))
+                before = len(draws)
                 blitted = blitter.frame().copy()
+                redrawn += len(draws) > before    # (savefig's full redraw below draws it too)
                 buffer = io.BytesIO()
                 fig.savefig(buffer, format="rgba", dpi=DPI)
                 full = np.frombuffer(buffer.getvalue(), np.uint8).reshape(blitted.shape)
                 assert np.array_equal(blitted, full), f"x = {x}: " \
                     f"{np.any(blitted != full, axis=-1).sum()} pixels differ"
         fig.clear()
-        assert 0 < under < 9          # both kinds of frame were drawn
+        assert 0 < redrawn < 9        # both kinds of frame: the legend pasted, and drawn again

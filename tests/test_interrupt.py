@@ -38,11 +38,9 @@ import yaml
 import gaitopt
 from gaitopt.codegen.cache import cache_dir
 from gaitopt.interrupt import descendants
-from gaitopt.model.dynamics import build_model
-from gaitopt.model.parameters import Topology
 from gaitopt.optimize.driver import build_nlp
 from gaitopt.problem import load_problem
-from gaitopt.simulate import shared_simulator
+from gaitopt.sweep import simulator_for
 
 from .conftest import PROBLEMS
 
@@ -191,7 +189,7 @@ def compile_for(problem_file: Path, optimize: bool) -> None:
     warm cache only loading the libraries (~1 s). The same keys: the cache is keyed by the
     functions' structure, whichever process builds them."""
     problem = load_problem(problem_file)
-    shared_simulator(build_model(Topology.of(problem.robot)))
+    simulator_for(problem)
     if optimize:
         build_nlp(problem)[0].interval_derivatives()
 

@@ -595,3 +595,31 @@ def test_a_tail_first_start_is_mirrored_with_a_notice_and_verified(tmp_path, cap
     shipped = max_speed[2]["comparison"]["optimised"]["forward_speed"]
     assert summary["comparison"]["optimised"]["forward_speed"] == pytest.approx(shipped,
                                                                                 rel=2e-3)
+
+
+def test_a_failed_restart_from_an_optimum_is_tried_once_more_at_the_default_barrier():
+    """solve_warm: a warm start that fails, then its start from the point alone at the small
+    barrier (RESTART_MU) that fails too, gets one last start at IPOPT's default barrier; a
+    start that succeeds is not repeated (stubbed solves: the order and options of each)."""
+    from types import SimpleNamespace
+
+    from gaitopt.optimize.driver import solve_warm
+
+    class FakeNLP:
+        def __init__(self, succeed_at):
+            self.calls, self.succeed_at = [], succeed_at
+
+        def solve(self, w, multipliers=None, from_optimum=False, **options):
+            self.calls.append(("warm" if multipliers is not None else
+                               "restart" if from_optimum else "default"))
+            return SimpleNamespace(success=self.calls[-1] == self.succeed_at)
+
+    nlp = FakeNLP("default")
+    attempts = solve_warm(nlp, np.zeros(3), multipliers=object(), from_optimum=True)
+    assert nlp.calls == ["warm", "restart", "default"] and attempts[-1].success
+    nlp = FakeNLP("restart")
+    assert solve_warm(nlp, np.zeros(3), None, from_optimum=True)[-1].success
+    assert nlp.calls == ["restart"]
+    nlp = FakeNLP("nothing")                      # not from an optimum: no third attempt
+    solve_warm(nlp, np.zeros(3), object())
+    assert nlp.calls == ["warm", "default"]

@@ -14,6 +14,7 @@ import math
 import multiprocessing.forkserver
 import os
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -425,9 +426,13 @@ def test_study_flags_on_one_optimisation_and_an_unreachable_scheduler_exit_2(tmp
 @pytest.mark.parametrize("address, words", [
     ("nonsense", "expected tcp://HOST:PORT"),              # no port (it was Dask's 5 s wait)
     ("tcp://127.0.0.1:x", "expected tcp://HOST:PORT"),
-    ("127.0.0.1:9", "cannot reach a Dask scheduler"),      # no scheme: Dask's tcp, probed
+    ("127.0.0.1:{free}", "cannot reach a Dask scheduler"),  # no scheme: Dask's tcp, probed
 ])
 def test_a_malformed_or_schemeless_scheduler_address_fails_at_once(address, words):
+    with socket.socket() as s:              # a port nothing listens on (was bound, now closed)
+        s.bind(("127.0.0.1", 0))
+        free = s.getsockname()[1]
+    address = address.format(free=free)
     start = time.perf_counter()
     with pytest.raises(parallel.SchedulerError, match=words):
         parallel.connect(address)

@@ -29,7 +29,6 @@ import json
 import math
 import sys
 import time
-import traceback
 from collections import defaultdict
 from pathlib import Path
 
@@ -38,6 +37,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
+sys.path.insert(0, str(ROOT / "tools"))
 
 import gaitopt.simulate as simulate  # noqa: E402
 from gaitopt import fromrest  # noqa: E402
@@ -46,8 +46,10 @@ from gaitopt.optimize import driver, startup, verify  # noqa: E402
 from gaitopt.problem import load_problem, problem_from_dict  # noqa: E402
 from gaitopt.shooting import N_BODY_STATES, orbit_guess  # noqa: E402
 from gaitopt.spec import sample_grid  # noqa: E402
+from compare_results import TIMING  # noqa: E402
 
-# the library functions whose runs are counted apart: a run is its first one here on the stack
+# the library functions whose runs are counted apart: a run is counted under the first of these
+# (in this order) that is on its stack
 # (a guess slowed into the servo limits: feasible_frequency's; a start-up run: start_run's;
 # verify's runs: the optimum's orbit on the fine grid, and its runs from rest until steady)
 CALLERS = ("feasible_frequency", "orbit_guess", "reference_run", "start_run", "verify",
@@ -75,8 +77,12 @@ def counted_runs():
     inside = []                                  # a settle under way: its runs are one
 
     def caller() -> str:
-        names = [f.name for f in traceback.extract_stack()[:-2]]
-        return next((c for c in CALLERS if c in names), names[-1])
+        frame = sys._getframe(2)                 # the simulator's caller (no source lookup)
+        innermost, names = frame.f_code.co_name, set()
+        while frame is not None:
+            names.add(frame.f_code.co_name)
+            frame = frame.f_back
+        return next((c for c in CALLERS if c in names), innermost)
 
     def wrapped(self, x0, p, dt, n, *args, **kwargs):
         t = time.process_time()
@@ -133,7 +139,7 @@ def results_digest(res) -> str:
     def computed(value):
         if isinstance(value, dict):
             return {str(k): computed(v) for k, v in value.items()
-                    if not any(t in str(k) for t in ("time", "wall", "worker"))}
+                    if not any(t in str(k) for t in TIMING)}
         if isinstance(value, (list, tuple)):
             return [computed(v) for v in value]
         if isinstance(value, np.ndarray):
@@ -181,12 +187,13 @@ def continued_guess(problem) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("problems", nargs="*", default=["problems/max_speed.yaml"])
+    parser.add_argument("problems", nargs="*", help="problem files (default: "
+                        "problems/max_speed.yaml unless --links is given)")
     parser.add_argument("--links", type=int, nargs="+", default=[])
     parser.add_argument("--guess-from-baseline", action="store_true")
     args = parser.parse_args()
-    names = ([] if args.links and args.problems == ["problems/max_speed.yaml"]
-             else args.problems) + [f"links:{n}" for n in args.links]
+    names = (args.problems or ([] if args.links else ["problems/max_speed.yaml"])) \
+        + [f"links:{n}" for n in args.links]
     for name in names:
         problem = problem_of(name)
         continued_guess(problem) if args.guess_from_baseline else census(problem)

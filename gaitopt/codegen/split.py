@@ -113,7 +113,8 @@ def split_source(source: str) -> list[str]:
         stores[c] = written & live
         live -= written
         live |= exposed
-    width = max(max(map(int, exposed | written)) for _, exposed, written, _ in parts) + 1
+    width = max(max(map(int, exposed | written), default=-1)
+                for _, exposed, written, _ in parts) + 1
     signature = "(const casadi_real** arg, casadi_real** res, casadi_real* v)"
     functions = []
     for c, (lines, _, written, last) in enumerate(parts):

@@ -568,12 +568,16 @@ def solve_warm(nlp: GaitNLP, w: np.ndarray, multipliers: Multipliers | None,
     again from ``w`` alone if that fails; from ``w`` alone without multipliers. Every
     attempt, in order (the last is the answer; their work is all counted).
     ``from_optimum``: ``w`` is an optimum of this NLP under other bounds, so that a start from
-    it alone begins at a small barrier (gaitopt.optimize.nlp.RESTART_MU)."""
+    it alone begins at a small barrier (gaitopt.optimize.nlp.RESTART_MU); if that fails too,
+    once more at IPOPT's default barrier (the start from the point alone before RESTART_MU:
+    measured faster, not shown to converge from every point)."""
     attempts = []
     if multipliers is not None:
         attempts.append(nlp.solve(w, multipliers=multipliers, **solve))
     if not attempts or not attempts[0].success:        # from the primal point
         attempts.append(nlp.solve(w, from_optimum=from_optimum, **solve))
+        if from_optimum and not attempts[-1].success:
+            attempts.append(nlp.solve(w, **solve))
     return attempts
 
 

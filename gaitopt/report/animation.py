@@ -575,21 +575,19 @@ class _Blitter:
         self.canvas = fig.canvas
         self.canvas.draw()
         self.background = self.canvas.copy_from_bbox(fig.bbox)
-        self.box = (slice(0, 0), slice(0, 0))
         if self.tail:
             background = np.asarray(self.canvas.buffer_rgba()).copy()
             renderer = self.canvas.get_renderer()
             for artist in self.tail:
                 artist.draw(renderer)
             drawn = np.asarray(self.canvas.buffer_rgba())
-            self.box = self._pixel_box(self.tail, renderer, background,
-                                       np.any(drawn != background, axis=-1))
+            self.box = self._pixel_box(self.tail, renderer, np.any(drawn != background, axis=-1))
             self.under_tail = background[self.box]
-            self.tail_drawn = np.asarray(self.canvas.buffer_rgba())[self.box].copy()
+            self.tail_drawn = drawn[self.box].copy()
             self.canvas.restore_region(self.background)
 
     @staticmethod
-    def _pixel_box(artists: Sequence[Artist], renderer, background: np.ndarray,
+    def _pixel_box(artists: Sequence[Artist], renderer,
                    changed: np.ndarray) -> tuple[slice, slice]:
         """The rows and columns of the canvas's buffer (top row first) that hold the artists'
         pixels: the box around both their window extents and the pixels their drawing changed
@@ -598,7 +596,7 @@ class _Blitter:
         than 2 px); the changed pixels alone miss what was drawn in the background's own
         colour (a white legend box on white). An artist that draws nothing (hidden, or the
         axes' empty titles: an extent of no area at the top of the axes) adds nothing."""
-        height, width = background.shape[:2]
+        height, width = changed.shape
         boxes = []                               # (x0, x1, y0, y1), y up from the bottom
         for e in (a.get_window_extent(renderer) for a in artists if a.get_visible()):
             if e.width > 0 and e.height > 0:

@@ -135,6 +135,12 @@ def write_race(result, out_dir: Path) -> Path | None:
                         mode=result.problem.spec.mode)
 
 
+def parameter_values(values) -> str:
+    """A CPG parameter group's values as a report shows them; an empty group (a one-link
+    robot's phase lags) says so rather than leaving an empty cell."""
+    return ", ".join(f"{v:.4g}" for v in values) or "none for this robot"
+
+
 def _fmt(v: float | None, digits: int = 4) -> str:
     """A figure for the report; "—" for none (summary.json writes a NaN, e.g. the Strouhal
     number of a gait that does not move, as null)."""
@@ -177,8 +183,7 @@ def report_markdown(summary: dict, problem_name: str, race: bool = False) -> str
     lines += ["", "## Optimal CPG parameters", "", "| parameter | value | unit |", "|---|---|---|"]
     units = summary["parameter_units"]
     for name, values in summary["parameters"].items():
-        shown = ", ".join(f"{v:.4g}" for v in values) or "none for this robot"
-        lines.append(f"| {name} | {shown} | {units.get(name, '')} |")
+        lines.append(f"| {name} | {parameter_values(values)} | {units.get(name, '')} |")
     lines += ["", f"Active constraints: {', '.join(summary['active_constraints']) or 'none'}."]
     starts = summary.get("starts") or []
     if len(starts) > 1:

@@ -19,6 +19,7 @@ import numpy as np
 
 from .. import __version__
 from .animation import Motion
+from .optimization import parameter_values
 from .paper_checks import FIG8_RATIO_RANGE, Check
 
 REACTIVE_FIG5 = Path("problems") / "paper_fig5_reactive.yaml"
@@ -198,5 +199,5 @@ def max_speed_markdown(resistive: dict[str, Any], reactive: dict[str, Any]) -> s
     lines += ["", "Optimal CPG parameters (R_j: joint amplitude 2 R_j) [Hz, rad]:", ""]
     for name, r in (("paper's model", resistive), ("reactive model", reactive)):
         lines.append(f"- {name}: " + "; ".join(
-            f"{k} {', '.join(f'{v:.4g}' for v in vals)}" for k, vals in r["parameters"].items()))
+            f"{k} {parameter_values(vals)}" for k, vals in r["parameters"].items()))
     return "\n".join(lines) + "\n"

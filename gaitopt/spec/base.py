@@ -14,6 +14,7 @@ done: a wrong unit is an input error, not a silent factor of 100).
 from __future__ import annotations
 
 import contextlib
+import functools
 import math
 import typing
 from dataclasses import dataclass
@@ -128,19 +129,14 @@ def _leaf_types(annotation: Any) -> set[Any]:
     return set().union(*(_leaf_types(a) for a in args if a is not Ellipsis)) or {origin}
 
 
-_NUMERIC_FIELDS: dict[tuple[type, str], bool] = {}
-
-
+@functools.cache
 def _numbers_only(model: type[BaseModel], name: str) -> bool:
     """Whether a field holds numbers (or lists, tuples, mappings of them) and never a bool;
     an SI field (:func:`si`) refuses bools itself, naming its unit."""
-    key = (model, name)
-    if key not in _NUMERIC_FIELDS:
-        field = model.model_fields[name]
-        leaves = _leaf_types(field.annotation)
-        _NUMERIC_FIELDS[key] = (not unit_of(field) and bool(leaves & {int, float})
-                                and leaves <= {int, float, type(None), "literal"})
-    return _NUMERIC_FIELDS[key]
+    field = model.model_fields[name]
+    leaves = _leaf_types(field.annotation)
+    return (not unit_of(field) and bool(leaves & {int, float})
+            and leaves <= {int, float, type(None), "literal"})
 
 
 def _contains_bool(value: Any) -> bool:
@@ -163,8 +159,7 @@ class Frozen(BaseModel):
     def _no_booleans_as_numbers(cls, value: Any, info: ValidationInfo) -> Any:
         """Refuse ``true``/``false`` where a number is expected: pydantic's lax mode reads
         them as 1 and 0 (``substeps: yes`` was one substep, ``max: true`` a bound of 1)."""
-        if (info.field_name is not None and _numbers_only(cls, info.field_name)
-                and _contains_bool(value)):
+        if _numbers_only(cls, info.field_name) and _contains_bool(value):
             raise ValueError(f"expected a number, got {quote(value)}")
         return value
 

@@ -222,7 +222,7 @@ def _robot_path(spec: ProblemSpec, where: str, base_dir: Path,
         what = "is a folder, not a file" if stat.S_ISDIR(mode) else "not found"
         raise ProblemError(f"{where}: robot: robot file {quote(spec.robot)} {what} "
                            f"(looked at {quote(str(path), 2 * QUOTE_CHARS)})")
-    if robots is not None:
+    if robots is not None and not robots.watch_files:    # (read only then: above)
         robots.paths[base_dir, spec.robot] = path
     return path
 
