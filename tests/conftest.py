@@ -63,18 +63,32 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(pytest.mark.xdist_group(f"{module.__name__}:{shared[0]}"))
 
 
-@pytest.fixture(scope="session")
-def short_simulation(tmp_path_factory) -> Path:
-    """A result folder of ``gaitopt simulate`` on the Fig. 5 problem cut to 1 s (> 1.5 cycles
-    at 1.65 Hz: the body moves visibly; one cycle averaged), for the tests that animate or
-    refuse to animate one (tests/test_cli_animate.py, tests/test_output.py): one run per
-    process. A test may add an animation to it, never change what simulate wrote."""
-    tmp = tmp_path_factory.mktemp("short_simulation")
+def short_fig5() -> dict:
+    """The Fig. 5 problem as a YAML mapping, cut to 1 s (> 1.5 cycles at 1.65 Hz: the body
+    moves visibly, a whole run in about a second; one cycle averaged), its robot path made
+    absolute so that it can be written into any folder."""
     raw = yaml.safe_load((PROBLEMS / "paper_fig5.yaml").read_text())
     raw["robot"] = str(PROBLEMS / raw["robot"])
     raw["simulation"].update(duration=1.0, average_cycles=1)
-    problem = tmp / "short.yaml"
-    problem.write_text(yaml.safe_dump(raw))
+    return raw
+
+
+def short_problem(folder: Path, filename: str = "p.yaml", **top) -> Path:
+    """:func:`short_fig5` written into ``folder`` as ``filename``; ``top`` sets top-level
+    keys (e.g. name)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / filename
+    path.write_text(yaml.safe_dump({**short_fig5(), **top}))
+    return path
+
+
+@pytest.fixture(scope="session")
+def short_simulation(tmp_path_factory) -> Path:
+    """A result folder of ``gaitopt simulate`` on :func:`short_fig5`, for the tests that
+    animate or refuse to animate one (tests/test_cli_animate.py, tests/test_output.py): one
+    run per process. A test may add an animation to it, never change what simulate wrote."""
+    tmp = tmp_path_factory.mktemp("short_simulation")
+    problem = short_problem(tmp, "short.yaml")
     out = tmp / "result"
     assert main(["simulate", str(problem), "--out", str(out), "--quiet"]) == 0
     return out

@@ -10,7 +10,7 @@ import yaml
 from gaitopt import __version__
 from gaitopt.cli import main
 
-from .conftest import PROBLEMS
+from .conftest import PROBLEMS, short_fig5, short_problem
 
 SIMULATION_PROBLEMS = sorted(p for p in PROBLEMS.glob("*.yaml")
                              if not {"sweep", "optimize", "calibrate"} & set(yaml.safe_load(p.read_text())))
@@ -55,11 +55,7 @@ def test_rerun_replaces_the_previous_result(tmp_path):
     problem cut to 1 s: what a rerun replaces does not depend on how long it simulated;
     the shipped problem's full run is test_shipped_problem_simulates'.)"""
     out = tmp_path / "out"
-    raw = yaml.safe_load((PROBLEMS / "paper_fig5.yaml").read_text())
-    raw["robot"] = str(PROBLEMS / raw["robot"])
-    raw["simulation"].update(duration=1.0, average_cycles=1)
-    problem = tmp_path / "short.yaml"
-    problem.write_text(yaml.safe_dump(raw))
+    problem = short_problem(tmp_path, "short.yaml")
     assert main(["simulate", str(problem), "--out", str(out), "--quiet"]) == 0
     (out / "summary.json").write_text("{}")
     assert main(["simulate", str(problem), "--out", str(out), "--quiet"]) == 0
@@ -76,10 +72,8 @@ def test_progress_displays_render_without_error(force_terminal, tmp_path, capsys
 
     monkeypatch.setattr(progress, "_stderr_console",
                         lambda: Console(stderr=True, force_terminal=force_terminal, width=100))
-    raw = yaml.safe_load((PROBLEMS / "paper_fig5.yaml").read_text())
-    raw["robot"] = str(PROBLEMS / raw["robot"])
+    raw = short_fig5()
     raw["simulation"]["duration"] = 2.0
-    raw["simulation"]["average_cycles"] = 1
     path = tmp_path / "short.yaml"
     path.write_text(yaml.safe_dump(raw))
     assert main(["simulate", str(path), "--out", str(tmp_path / "sim")]) == 0

@@ -42,7 +42,7 @@ from gaitopt.optimize.driver import build_nlp
 from gaitopt.problem import load_problem
 from gaitopt.sweep import simulator_for
 
-from .conftest import PROBLEMS
+from .conftest import PROBLEMS, short_fig5
 
 # One worker runs these one after another (pytest-xdist's loadgroup), together with the
 # 200-case sweep of tests/test_studies.py: each keeps two gaitopt processes busy on its own,
@@ -160,9 +160,7 @@ def run(argv: list[str], cwd: Path, signum: int | None = None,
 # --------------------------------------------------------------------------- the jobs
 def tiny_problems(folder: Path) -> dict[str, list[str]]:
     """Each job's command line on a tiny problem written into ``folder`` (robots absolute)."""
-    sim = yaml.safe_load((PROBLEMS / "paper_fig5.yaml").read_text())
-    sim["robot"] = str(PROBLEMS / sim["robot"])
-    sim["simulation"].update(duration=1.0, average_cycles=1)
+    sim = short_fig5()
     sweep = {**sim, "sweep": {"gait.angle_of_attack": [0.0, 0.1, 0.2, 0.3]}}
     opt = yaml.safe_load((PROBLEMS / "max_speed.yaml").read_text())
     opt["robot"] = str(PROBLEMS / opt["robot"])

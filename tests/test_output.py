@@ -18,14 +18,13 @@ import subprocess
 from pathlib import Path
 
 import pytest
-import yaml
 
 from gaitopt.calibrate import written_by_calibrate
 from gaitopt.cli import main
 from gaitopt.output import MANIFEST, read_manifest
 from gaitopt.problem import NAME_MAX_LENGTH, plain_name
 
-from .conftest import PROBLEMS, error_line
+from .conftest import PROBLEMS, error_line, short_problem
 
 # Each job with the library call that does its work (patched to fail if reached) and a
 # shipped problem of its kind.
@@ -57,19 +56,6 @@ def snapshot(folder: Path) -> dict[str, str]:
     return {str(p.relative_to(folder)): (hashlib.sha256(p.read_bytes()).hexdigest()
                                          if p.is_file() and not p.is_symlink() else "dir")
             for p in sorted(folder.rglob("*"))}
-
-
-def short_problem(folder: Path, **top) -> Path:
-    """The Fig. 5 problem shortened to 1 s (a whole run in about a second), written into
-    ``folder`` with an absolute robot path; ``top`` sets top-level keys (e.g. name)."""
-    raw = yaml.safe_load((PROBLEMS / "paper_fig5.yaml").read_text())
-    raw["robot"] = str(PROBLEMS / raw["robot"])
-    raw["simulation"].update(duration=1.0, average_cycles=1)
-    raw.update(top)
-    folder.mkdir(parents=True, exist_ok=True)
-    path = folder / "p.yaml"
-    path.write_text(yaml.safe_dump(raw))
-    return path
 
 
 def refused(argv: list[str], capsys, *expect: str) -> str:
