@@ -574,8 +574,8 @@ class _ForkserverUse:
     preload: list[str] | None = None
     ending: threading.Thread | None = None
     reserved = False                 # started by prestart_forkserver, for the next cluster
-    environ_before: dict[str, str | None] = {}    # os.environ's values the starts replaced
-    environ_set: dict[str, str] = {}              # and the values they set
+    # os.environ's variables the starts set: name -> (value before the first, value set)
+    environ: dict[str, tuple[str | None, str]] = {}
 
 
 def start_forkserver(environ: dict[str, Any]) -> None:
@@ -599,8 +599,8 @@ def start_forkserver(environ: dict[str, Any]) -> None:
                 _ForkserverUse.preload = list(getattr(server, "_preload_modules",
                                                       ["__main__"]))
         for k, v in {**env, **dict.fromkeys(NANNY_ENVIRON, str(os.getpid()))}.items():
-            _ForkserverUse.environ_before.setdefault(k, os.environ.get(k))
-            _ForkserverUse.environ_set[k] = v
+            before, _ = _ForkserverUse.environ.get(k, (os.environ.get(k), v))
+            _ForkserverUse.environ[k] = (before, v)
         os.environ.update(env)
         multiprocessing.get_context("forkserver").set_forkserver_preload(
             list(FORKSERVER_PRELOAD))
@@ -681,15 +681,14 @@ def restore_environ() -> None:
     is theirs. (A nanny sets the same values before each worker it starts and never sets
     them back; a nanny of a cluster not gaitopt's sets them again before its next worker.)
     Called with :attr:`_ForkserverUse.lock` held."""
-    for k, ours in _ForkserverUse.environ_set.items():
+    for k, (before, ours) in _ForkserverUse.environ.items():
         if os.environ.get(k) != ours:
             continue                               # (changed since: not ours to undo)
-        before = _ForkserverUse.environ_before.get(k)
         if before is None:
             del os.environ[k]
         else:
             os.environ[k] = before
-    _ForkserverUse.environ_before, _ForkserverUse.environ_set = {}, {}
+    _ForkserverUse.environ = {}
 
 
 def forkserver_ended(timeout: float | None = None) -> bool:
