@@ -84,16 +84,28 @@ class Run:
     walls: dict[str, float]           # case -> its wall time [s], in submission order
 
 
+def cases_by_worker(records, arrivals) -> dict[int, list[tuple[float, float, str]]]:
+    """Worker -> its cases as (start, end, case id), in the order they ran: each ends when
+    this process received its record (``arrivals``) and starts its ``wall_time`` before."""
+    cases: dict[int, list[tuple[float, float, str]]] = {}
+    for k, r in records.items():
+        cases.setdefault(r["worker"], []).append((arrivals[k] - r["wall_time"], arrivals[k], k))
+    return {w: sorted(cases[w]) for w in sorted(cases)}
+
+
+def busy_and_idle(cases: list[tuple[float, float, str]]) -> tuple[float, float]:
+    """One worker's time in its cases and its idle time between them [s]."""
+    return (sum(end - start for start, end, _ in cases),
+            sum(b[0] - a[1] for a, b in zip(cases, cases[1:])))
+
+
 def timeline_of(jobs: int, starts: float, records, arrivals) -> Run:
     """The per-worker figures of ``records`` (each with ``wall_time``, ``worker`` and
     ``cpu_time``) received at ``arrivals``."""
     first, busy, gaps, ends = {}, {}, {}, {}
-    for w in sorted({r["worker"] for r in records.values()}):
-        mine = sorted((arrivals[k] - r["wall_time"], arrivals[k])
-                      for k, r in records.items() if r["worker"] == w)
-        first[w], ends[w] = mine[0][0], mine[-1][1]
-        busy[w] = sum(b - a for a, b in mine)
-        gaps[w] = sum(b[0] - a[1] for a, b in zip(mine, mine[1:]))
+    for w, cases in cases_by_worker(records, arrivals).items():
+        first[w], ends[w] = cases[0][0], cases[-1][1]
+        busy[w], gaps[w] = busy_and_idle(cases)
     order = ["own_gait", *sorted(k for k in records if k != "own_gait")]
     return Run(jobs, starts, first, busy, gaps, ends,
                sum(r.get("cpu_time", math.nan) for r in records.values()),
@@ -200,21 +212,17 @@ def sweep_timeline(sweep, backend) -> None:
 
 def show(records, arrivals) -> None:
     """Per worker: its cases' start and end, its busy time and the idle gaps."""
-    workers = sorted({r["worker"] for r in records.values()})
-    for w in workers:
-        mine = sorted((arrivals[k] - r["wall_time"], arrivals[k], k, r.get("iterations"),
-                       r.get("cpu_time", math.nan))
-                      for k, r in records.items() if r["worker"] == w)
-        busy = sum(m[1] - m[0] for m in mine)
-        gaps = sum(b[0] - a[1] for a, b in zip(mine, mine[1:]))
+    for w, mine in cases_by_worker(records, arrivals).items():
+        busy, gaps = busy_and_idle(mine)
         total = max((r.get("worker_cpu", math.nan) for r in records.values()
                      if r["worker"] == w), default=math.nan)
         print(f"  worker {w}: {len(mine)} cases, busy {busy:.2f} s, first case starts at "
               f"{mine[0][0]:.2f} s, last ends at {mine[-1][1]:.2f} s, idle between cases "
               f"{gaps:.2f} s; its CPU time {total:.2f} s by its last case's end")
-        for start, end, k, its, cpu in mine:
+        for start, end, k in mine:
             print(f"    {k:10s} {start:6.2f} -> {end:6.2f} ({end - start:5.2f} s, CPU "
-                  f"{cpu:5.2f} s, {its} iterations)")
+                  f"{records[k].get('cpu_time', math.nan):5.2f} s, "
+                  f"{records[k].get('iterations')} iterations)")
 
 
 def main() -> None:
