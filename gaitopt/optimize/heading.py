@@ -79,14 +79,16 @@ def mirrored(nlp: GaitNLP, p: np.ndarray) -> np.ndarray | None:
     (and the fins' phase, if it can be), each shifted by a multiple of 2 pi into its
     bounds; None if a negated lag lies outside its bounds however shifted (a fixed lag
     other than 0 or pi, or bounds like [0, pi])."""
-    def mirror(name: str, values: np.ndarray, lo: np.ndarray,
-               hi: np.ndarray) -> np.ndarray | None:
-        flipped = [_into(-v, a, b) for v, a, b in zip(values, lo, hi)]
+    lo, hi = (b[nlp.wl.slice("theta")] for b in nlp.bounds())
+    theta = nlp.theta_from_p(p).copy()
+    for name in PHASES:
+        sl = nlp.tl.slice(name)
+        flipped = [_into(-v, a, b) for v, a, b in zip(theta[sl], lo[sl], hi[sl])]
         if all(v is not None for v in flipped):
-            return np.asarray(flipped)
-        return None if name == "phase_lags" else values       # (the fins keep their phase)
-
-    return _with_phases(nlp, p, PHASES, mirror)
+            theta[sl] = flipped
+        elif name == "phase_lags":
+            return None                       # (else the fins keep their phase)
+    return np.asarray(model_parameters(nlp.model, theta, p)).ravel()
 
 
 def _into(value: float, lo: float, hi: float) -> float | None:
@@ -101,32 +103,12 @@ def _into(value: float, lo: float, hi: float) -> float | None:
 def shrunk(nlp: GaitNLP, p: np.ndarray, factor: float) -> np.ndarray | None:
     """The model parameters ``p`` with every phase lag times ``factor`` (the fins' phase
     kept); None if a scaled lag lies outside its bounds."""
-    def scale(name: str, values: np.ndarray, lo: np.ndarray,
-              hi: np.ndarray) -> np.ndarray | None:
-        scaled = values * factor
-        inside = np.all(scaled >= lo - 1e-12) and np.all(scaled <= hi + 1e-12)
-        return scaled if inside else None
-
-    return _with_phases(nlp, p, ("phase_lags",), scale)
-
-
-def _with_phases(nlp: GaitNLP, p: np.ndarray, names: tuple[str, ...],
-                 change: Callable[[str, np.ndarray, np.ndarray, np.ndarray],
-                                  np.ndarray | None]) -> np.ndarray | None:
-    """The model parameters ``p`` with the wave's phases ``names`` (entries of theta)
-    replaced by ``change(name, values, lo, hi)`` (the variable's values and bounds); None
-    if ``change`` gives None for one of them (no such wave within the bounds). A variable
-    with no entries (no fins) is left out."""
     lo, hi = (b[nlp.wl.slice("theta")] for b in nlp.bounds())
     theta = nlp.theta_from_p(p).copy()
-    for name in names:
-        sl = nlp.tl.slice(name)
-        if sl.stop == sl.start:
-            continue
-        values = change(name, theta[sl], lo[sl], hi[sl])
-        if values is None:
-            return None
-        theta[sl] = values
+    sl = nlp.tl.slice("phase_lags")
+    theta[sl] *= factor
+    if np.any(theta[sl] < lo[sl] - 1e-12) or np.any(theta[sl] > hi[sl] + 1e-12):
+        return None
     return np.asarray(model_parameters(nlp.model, theta, p)).ravel()
 
 
