@@ -409,16 +409,15 @@ def settle(model: SwimmerModel, p: np.ndarray, x0: np.ndarray, rule: SettleRule,
                        creep=creep_bound(d, rule.cycles, rule.max_cycles))
 
     first = sim.run(x0, p, dt, cycles * spc, until=refused_so_far if refuse else None)
-    if first.shape[1] < cycles * spc + 1:       # refused within the first block: not
-        whole = (first.shape[1] - 1) // spc     # steady (its rule tests from min_cycles on)
-        blocks = [first[:-2, c * spc:(c + 1) * spc + 1] for c in range(whole)]
-        d = np.array([cycle_distance(a, b, nj, rule)
-                      for a, b in zip(blocks[:-1], blocks[1:])])
-        return settled(first, cycle_speeds(first[_X], first[_Z], spc, nu), False, whole, d)
     # every whole cycle's samples (n_states + 2, spc + 1), the first block split
-    per_cycle = [first[:, c * spc:(c + 1) * spc + 1] for c in range(cycles)]
+    whole = (first.shape[1] - 1) // spc
+    per_cycle = [first[:, c * spc:(c + 1) * spc + 1] for c in range(whole)]
     distances = [cycle_distance(a[:-2], b[:-2], nj, rule)
                  for a, b in zip(per_cycle[:-1], per_cycle[1:])]
+    # refused within the first block: not steady (its rule tests from min_cycles on)
+    if whole < cycles:
+        return settled(first, cycle_speeds(first[_X], first[_Z], spc, nu), False, whole,
+                       np.array(distances))
 
     def speeds():
         X = np.concatenate([per_cycle[0][_X]] + [b[_X, 1:] for b in per_cycle[1:]])
