@@ -159,7 +159,10 @@ def handled(final: bool = False, notice: str | None = None,
     hook, _previous_unraisable = sys.unraisablehook, sys.unraisablehook
     sys.unraisablehook = _unraisable
     saved = (_state.received, _state.depth, _state.complete, _state.notice, _state.deadline)
-    filters = warnings.catch_warnings()   # the handler's ResourceWarning filter, undone after
+    # the handler's ResourceWarning filter undone after (and cli.main's "default" one): the
+    # warnings module has no public call that removes one entry, only catch_warnings' restore
+    # of the whole list, so a filter something else adds within the block goes too
+    filters = warnings.catch_warnings()
     filters.__enter__()
     _state.received, _state.depth, _state.complete = None, 0, False
     _state.notice, _state.deadline, _state.lost = notice, deadline, False
