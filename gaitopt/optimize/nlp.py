@@ -137,6 +137,15 @@ MOVED_BOUNDS_OPTIONS = {"ipopt.warm_start_slack_bound_push": 1e-3,
 # from a guess keeps 0.1: 1e-2 took 267 iterations, 1e-3 221, for 16 links.
 RESTART_MU = 1e-4
 
+# The derivatives CasADi builds for an nlpsol of automatic derivatives (its own name -> the
+# option that hands it to another nlpsol): the solvers of one objective scale share them, as
+# they share the compiled ones. Building them again cost 0.03 / 0.06 / 0.21 s of CPU per
+# solver for 4 (the shipped robot) / 8 / 16 posterior links, against 0.4 / 0.8 / 2.8 s for
+# the first; given, 0.002 s (benchmarks/solver_variants.py, load 9). The optimum is the same
+# to the bit.
+AUTOMATIC_DERIVATIVES = {"nlp_grad_f": "grad_f", "nlp_jac_g": "jac_g",
+                         "nlp_hess_l": "hess_lag"}      # (no Hessian: limited-memory)
+
 
 @dataclass(frozen=True)
 class Multipliers:
@@ -325,7 +334,8 @@ class GaitNLP:
         self.g_joints = np.array(joints)         # a path row's joint; -1: not a path row
         self._solvers: dict[tuple, tuple[ca.Function, SolverMonitor]] = {}
         # the objective and its derivatives' Functions per objective scale, shared by the
-        # solvers of every start option set (cold, warm, moved bounds, from an optimum)
+        # solvers of every start option set (cold, warm, moved bounds, from an optimum):
+        # compiled ones (nlp_derivatives), or those CasADi built for the first solver
         self._objectives: dict[tuple, tuple[ca.MX, dict]] = {}
         # on the first need, or those of another NLP of the same pieces in this process
         self._interval_derivatives: tuple[ca.Function, ca.Function] | None = None
@@ -578,6 +588,10 @@ class GaitNLP:
         f, derivatives = self._objectives[scale, compiled]
         opts.update(derivatives)
         solver = ca.nlpsol("gait", "ipopt", {"x": self.w, "f": f, "g": self.g}, opts)
+        if not derivatives:                   # (automatic: the next solvers take these)
+            self._objectives[scale, compiled] = (f, {
+                option: solver.get_function(name)
+                for name, option in AUTOMATIC_DERIVATIVES.items() if solver.has_function(name)})
         self._solvers[key] = (solver, progress)
         return solver
 
