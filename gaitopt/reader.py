@@ -214,6 +214,39 @@ def _check_values(data: Any, field: list[Any]) -> None:
                           "value (quote it to make it text)")
 
 
+def plain_value(value: Any, field: str, where: str) -> Any:
+    """A value given through the API (``Problem.replace``, ``Sweep.replace``,
+    ``Calibration.replace``) as the reader would have read it from a file: held to the same
+    rules (:func:`_check_values`: finite numbers of magnitude at most ``MAX_MAGNITUDE``,
+    text keys, plain types), so no path around the file reader accepts a mass of 1e300 kg
+    that a file could not give. NumPy scalars and arrays, and tuples, become the plain
+    numbers and lists they stand for (``np.int64(2)`` from ``np.arange`` is a number, as
+    ``np.float64`` already was by inheritance).
+
+    Raises
+    ------
+    ProblemError
+        ``<where>: <field>: ...``, as for a file.
+    """
+    value = _plain(value)
+    try:
+        _check_values(value, field.split("."))
+    except _InputError as exc:
+        raise ProblemError(f"{where}: {exc}") from None
+    return value
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {key: _plain(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(item) for item in value]
+    tolist = getattr(value, "tolist", None)       # NumPy scalars and arrays
+    if callable(tolist) and type(value).__module__ == "numpy":
+        return _plain(tolist())
+    return value
+
+
 def _kind(value: Any) -> str:
     names = {bool: "a boolean", int: "an integer", float: "a number", type(None): "null",
              bytes: "binary data", datetime.date: "a date", datetime.datetime: "a timestamp",

@@ -83,6 +83,30 @@ def test_replace_revalidates_and_leaves_the_original_alone():
         assert "\n" not in message
 
 
+def test_replace_holds_values_to_the_file_readers_rules():
+    """A value given through replace is held to what a file may give (reader's rules: no
+    number above 1e9 in magnitude, none that is not finite), and NumPy numbers are numbers:
+    before, replace bypassed the reader, so a head of 1e300 kg (refused in a file) reached
+    CVODES and failed there, while np.int64(2), from np.arange, was refused as no number."""
+    problem = gaitopt.load(PROBLEMS / "paper_fig5.yaml")
+    sweep = gaitopt.load(PROBLEMS / "paper_fig8_fish_vs_dolphin.yaml")
+    calibration = gaitopt.load(PROBLEMS / "calibrate_paper.yaml")
+    for loaded in (problem, sweep, calibration):
+        for change, field in (({"robot_overrides.head.mass": 1e300}, "robot_overrides.head.mass"),
+                              ({"gait.phase_lags": (1.0, 1.0, math.nan)}, "gait.phase_lags.2")):
+            with pytest.raises(gaitopt.ProblemError) as err:
+                loaded.replace(**change)
+            assert str(err.value).startswith(f"{loaded.path}: {field}: ")
+            assert "at most 1e9" in str(err.value) and "\n" not in str(err.value)
+    faster = problem.replace(**{"gait.frequency": np.int64(2), "cpg.amplitude_scales.4":
+                                np.float32(0.25), "gait.phase_lags": np.array([1.0, 1.2, 1.4])})
+    assert faster.spec.frequency == 2.0 and faster.cpg.amplitude_scales[4] == 0.25
+    assert faster.gait.phase_lags == [1.0, 1.2, 1.4]
+    assert type(faster.raw["gait"]["frequency"]) is int            # stored as the file would
+    grid = sweep.replace(sweep={"gait.drive.both": np.arange(2, 5)})
+    assert [c.problem.gait.drive.left for c in grid.cases] == [2.0, 3.0, 4.0]
+
+
 def test_sweep_and_calibration_replace_as_a_problem_does():
     """Sweep.replace changes the base problem of every case (the grid as a whole section),
     Calibration.replace any path: each validated again, the original unchanged, a bad value
