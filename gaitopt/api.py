@@ -41,7 +41,7 @@ from .calibrate import CALIBRATE_KEY, Calibration, CalibrationResult, calibratio
 from .optimize import driver
 from .optimize.driver import OptimizationResult
 from .optimize.warm_start import SOLUTION_FILE, save_solution
-from .output import Outputs, named_target, read_manifest
+from .output import Outputs, changed_since_written, named_target, read_manifest
 from .reader import ProblemError, read_input
 from .spec import SWEEP_KEY, Problem, RobotCache, Sweep, problem_from_dict, sweep_from_dict
 from .report import animation, figures, optimization, sweep_figures
@@ -133,6 +133,10 @@ def _read_csv(path: Path) -> tuple[dict[str, np.ndarray], dict[str, str]]:
     if not rows:
         raise ProblemError(f"{path}: empty table")
     header, body = rows[0], rows[1:]
+    ragged = next((i for i, row in enumerate(body, 2) if len(row) != len(header)), None)
+    if ragged is not None:            # a row cut short: the table is not whole
+        raise ProblemError(f"{path}: line {ragged} has {len(body[ragged - 2])} cells, the "
+                           f"header {len(header)}")
     named = {}
     for j, key in enumerate(header):
         cells = [row[j] if j < len(row) else "" for row in body]
@@ -227,6 +231,9 @@ class Result:
         missing = [f for f in cls.files if not (folder / f).is_file()]
         if missing:
             raise ProblemError(f"{folder}: {missing[0]}: missing from the result folder")
+        changed = changed_since_written(folder, manifest, cls.files)
+        if changed:
+            raise ProblemError(f"{folder}: {changed}")
         return cls.read(folder, manifest)
 
     @classmethod

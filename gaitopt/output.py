@@ -36,6 +36,7 @@ import os
 import re
 import secrets
 import shutil
+import stat
 import threading
 from dataclasses import dataclass
 from pathlib import Path
@@ -136,12 +137,42 @@ def entries(folder: Path) -> list[str]:
     return sorted(e for e in found if e != MANIFEST)
 
 
+def _size(path: Path) -> int | None:
+    """A regular file's size in bytes (links not followed); None for anything else."""
+    try:
+        info = path.lstat()
+    except OSError:
+        return None
+    return info.st_size if stat.S_ISREG(info.st_mode) else None
+
+
 def _write_manifest(folder: Path, state: str, job: str, problem: str | None) -> None:
+    listed = entries(folder) if state == "complete" else []
+    sizes = {e: n for e in listed if (n := _size(folder / e)) is not None}
     data = {"tool": TOOL, "version": __version__, "job": job, "problem": problem,
             "written": datetime.datetime.now(datetime.timezone.utc).isoformat(
                 timespec="seconds"),
-            "state": state, "entries": entries(folder) if state == "complete" else []}
+            "state": state, "entries": listed, "sizes": sizes}
     (folder / MANIFEST).write_text(json.dumps(data, indent=2) + "\n")
+
+
+def changed_since_written(folder: Path, manifest: dict, names: Iterable[str]) -> str | None:
+    """Why a file of a result folder is not as gaitopt wrote it, or None.
+
+    The manifest records each file's size (``sizes``): a file cut short (a copy interrupted,
+    a full disk outside gaitopt's own atomic write) or edited to another length differs from
+    it, and a reader would otherwise take the rows left for the whole result. A manifest
+    written before sizes were recorded cannot tell: None.
+    """
+    sizes = manifest.get("sizes")
+    if not isinstance(sizes, dict):
+        return None
+    for name in names:
+        recorded, now = sizes.get(name), _size(folder / name)
+        if isinstance(recorded, int) and now != recorded:
+            return (f"{name}: {now:,} bytes, but gaitopt wrote {recorded:,} (cut short or "
+                    "edited since)" if now is not None else f"{name}: no longer a file")
+    return None
 
 
 def add_to_manifest(folder: Path, name: str) -> None:
@@ -150,6 +181,8 @@ def add_to_manifest(folder: Path, name: str) -> None:
     if data is None or name in data["entries"]:
         return
     data["entries"] = sorted([*data["entries"], name])
+    if isinstance(data.get("sizes"), dict) and (size := _size(folder / name)) is not None:
+        data["sizes"][name] = size
     scratch = folder / f".{MANIFEST}.{os.getpid()}.partial"
     try:
         scratch.write_text(json.dumps(data, indent=2) + "\n")

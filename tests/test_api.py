@@ -20,6 +20,7 @@ import yaml
 
 import gaitopt
 from gaitopt.cli import main
+from gaitopt.output import MANIFEST
 from gaitopt.serialize import dumps
 
 from .conftest import PROBLEMS, ROOT, error_line
@@ -204,6 +205,32 @@ def test_result_load_refuses_other_folders(tmp_path):
     with pytest.raises(gaitopt.ProblemError, match="not a gaitopt result folder"):
         gaitopt.Result.load(tmp_path / "plain")
 
+
+
+def test_result_load_refuses_a_file_cut_short(tmp_path):
+    """A result folder whose table was cut short (an interrupted copy) is refused, not read
+    as a shorter result: before, half of trajectory.csv loaded as half the run with no
+    word. The manifest's recorded sizes catch a cut at any byte, also at a line's end; a
+    folder written before sizes were recorded still refuses a row cut mid-line."""
+    run = gaitopt.simulate(gaitopt.load(short_file(tmp_path)))
+    run.save(tmp_path / "whole")
+    assert gaitopt.Result.load(tmp_path / "whole").arrays["t"].size == run.arrays["t"].size
+    table = (tmp_path / "whole" / "trajectory.csv").read_text()
+    lines = table.splitlines(keepends=True)
+    half = "".join(lines[: len(lines) // 2])
+    row = lines[len(lines) // 2]
+    for name, text in (("at a line's end", half),
+                       ("mid-line", half + row[: row.index(",") + 1])):   # a row of 2 cells
+        cut = tmp_path / name
+        shutil.copytree(tmp_path / "whole", cut)
+        (cut / "trajectory.csv").write_text(text)
+        with pytest.raises(gaitopt.ProblemError, match="trajectory.csv: .* but gaitopt wrote"):
+            gaitopt.Result.load(cut)
+    manifest = json.loads((tmp_path / "mid-line" / MANIFEST).read_text())
+    del manifest["sizes"]                                 # as gaitopt wrote before sizes
+    (tmp_path / "mid-line" / MANIFEST).write_text(json.dumps(manifest))
+    with pytest.raises(gaitopt.ProblemError, match=r"trajectory.csv: line \d+ has \d+ cells"):
+        gaitopt.Result.load(tmp_path / "mid-line")
 
 def test_api_tour_example_runs(tmp_path):
     """examples/api_tour.py, as a user runs it (its own process, a folder of its own)."""

@@ -38,7 +38,7 @@ from typing import Any, Callable
 import numpy as np
 
 from .. import interrupt
-from ..output import read_manifest
+from ..output import changed_since_written, read_manifest
 from ..spec import Problem
 from ..reader import ProblemError, quote
 from ..shooting import N_BODY_STATES
@@ -234,6 +234,9 @@ def read_warm_start(problem: Problem) -> WarmStart | None:
         what = "not a gaitopt result folder" if manifest is None else \
             f"a result of `gaitopt {manifest.get('job')}`"
         raise refuse(f"is {what}, not one of `gaitopt optimize`")
+    changed = changed_since_written(folder, manifest, ("summary.json", "trajectory.csv"))
+    if changed:
+        raise refuse(f"is not as gaitopt wrote it: {changed}")
     try:
         summary = json.loads((folder / "summary.json").read_text())
         with (folder / "trajectory.csv").open(newline="") as fh:
