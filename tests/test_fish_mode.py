@@ -152,3 +152,41 @@ def test_unknown_mode_in_a_problem_is_one_line_exit_2(tmp_path, capsys):
     assert main(["simulate", str(path), "--out", str(tmp_path / "out"), "--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "mode" in err[0] and "fish" in err[0]
+
+
+def test_fish_mode_optimisation_holds_the_fins():
+    """The optimiser swims the gait fish mode can: the fins held (amplitude 0, their phase
+    and alpha at the gait's values), as ``gaitopt simulate`` holds them. Before, the NLP
+    swung the fins in the plane (R = 0.299 rad at the max_speed optimum, 0.7965 m/s claimed,
+    while simulate of the reported gait swam 0.7939 m/s). Here: the bounds, and the optimum
+    of a coarse NLP (12 intervals, no runs from rest), whose model parameters must be those
+    simulate builds from the reported gait, to the bit."""
+    from gaitopt.optimize.driver import build_nlp, run
+    from gaitopt.optimize.transcription import theta_layout
+
+    raw = yaml.safe_load((PROBLEMS / "max_speed.yaml").read_text())
+    raw["optimize"].update(transcription={"intervals": 12, "substeps": 1},
+                           startup="free", verification={"settle_cycles": 0})
+    raw["optimize"]["variables"]["angle_of_attack"] = {"min": -0.5, "max": 0.5}
+    for mode, held in (("dolphin", False), ("fish", True)):
+        problem = make_problem("max_speed.yaml", mode=mode, optimize=raw["optimize"],
+                               gait={"fin_phase": 0.3})
+        nlp, _ = build_nlp(problem)
+        lo, hi = nlp.bounds()
+        th = nlp.wl.slice("theta")
+        layout = theta_layout(nlp.model)
+        fin = th.start + layout.slice("amplitudes").start + problem.robot.n_body
+        fixed = {"fin amplitude": fin, "fin_phase": th.start + layout.slice("fin_phase").start,
+                 "angle_of_attack": th.start + layout.slice("angle_of_attack").start}
+        assert {name: bool(lo[i] == hi[i]) for name, i in fixed.items()} == \
+            dict.fromkeys(fixed, held)
+    assert (lo[fin], lo[fixed["fin_phase"]], lo[fixed["angle_of_attack"]]) == (0.0, 0.3, 0.0)
+
+    result = run(problem)
+    T = result.solution.theta
+    assert T["amplitudes"][-1] == 0.0 and T["fin_phase"][0] == 0.3
+    reported = problem.replace(**{"gait.amplitudes": [float(a) for a in T["amplitudes"]],
+                                  "gait.frequency": float(T["frequency"][0]),
+                                  "gait.phase_lags": [float(x) for x in T["phase_lags"]]})
+    np.testing.assert_array_equal(np.ravel(result.solution.p),
+                                  parameter_vector(reported, nlp.model))

@@ -306,7 +306,9 @@ def build_nlp(problem: Problem) -> tuple[GaitNLP, np.ndarray]:
     model: SwimmerModel = build_model(Topology.of(problem.robot))
     p_ref = parameter_vector(problem, model)
     x_rest = initial_state(problem, model, p_ref)
-    return GaitNLP(model, spec, p_ref, limits_for(problem), x_start=x_rest), x_rest
+    held_fins = problem.spec.mode == "fish"          # held edge-on: see GaitNLP
+    return GaitNLP(model, spec, p_ref, limits_for(problem), x_start=x_rest,
+                   held_fins=held_fins), x_rest
 
 
 def require_one_optimisation(problem: Problem) -> None:

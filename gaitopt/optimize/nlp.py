@@ -205,12 +205,20 @@ class GaitNLP:
     limits : Limits
     x_start : ndarray, optional
         Start state of a transient problem (body; the CPG starts from rest).
+    held_fins : bool
+        Fish mode with fins: the fins are held (``gaitopt.model.parameters``: their joint
+        turns them out of the swimming plane), so their amplitude is 0 and their phase and
+        the angle of attack stay at the gait's values, whatever ``variables`` allow. Without
+        this the NLP swung the fins in the plane, a motion ``gaitopt simulate`` of the same
+        gait never makes, and reported fin amplitudes that fish mode cannot have.
     """
 
     def __init__(self, model: SwimmerModel, spec: OptimizeSpec, p_ref: np.ndarray,
-                 limits: Limits, x_start: np.ndarray | None = None, cpg: str | None = None):
+                 limits: Limits, x_start: np.ndarray | None = None, cpg: str | None = None,
+                 held_fins: bool = False):
         t0 = time.perf_counter()
         self.model, self.spec, self.p_ref, self.limits = model, spec, p_ref, limits
+        self.held_fins = held_fins and model.topology.has_fins
         self.K = K = spec.transcription.intervals
         self.periodic = spec.kind == "periodic"
         cpg = cpg or spec.transcription.cpg or "closed_form"
@@ -416,6 +424,13 @@ class GaitNLP:
                 hi[sl] = b.max
             if name == "amplitudes":             # every joint relays the coupling
                 lo[sl] = np.maximum(lo[sl], self.relay_amplitude)
+        if self.held_fins:                       # fish mode: held fins, at the gait's values
+            fins = th.start + self.tl.slice("amplitudes").start + self.model.topology.n_body
+            lo[fins] = hi[fins] = 0.0            # (their oscillators relay to no joint)
+            for name in ("fin_phase", "angle_of_attack"):
+                sl = self.tl.slice(name)
+                lo[th.start + sl.start:th.start + sl.stop] = \
+                    hi[th.start + sl.start:th.start + sl.stop] = ref[sl]
         lo[self.wl.slice("peak")] = 0.0   # the lifted copies stay free: tied by equalities
         return lo, hi
 
