@@ -101,13 +101,39 @@ def set_path(raw: dict[str, Any], path: str, value: Any, where: str,
             node[key] = copy.deepcopy(value)
 
 
-def deep_merge(base: dict[str, Any], extra: dict[str, Any]) -> dict[str, Any]:
+def deep_merge(base: dict[str, Any], extra: dict[str, Any], _at: str = "") -> dict[str, Any]:
     """``base`` with ``extra`` merged in: mappings key by key, anything else (a list, a
-    value) replaced. Both are copied (no aliasing)."""
+    value) replaced. Both are copied (no aliasing).
+
+    A mapping of item indices (``{"3": {"normal_area": 0.02}}``) over a list merges into
+    those items: what a dotted path into a list (``robot_overrides.body.3.normal_area``, a
+    sweep axis or ``replace``) makes where the overrides hold no copy of the list, since
+    :func:`set_path` creates mappings. Without this the path a calibration fits could not be
+    swept: the mapping replaced the robot's list of links ("Input should be a valid list").
+
+    A mapping with other keys still replaces the list (and fails validation as one).
+
+    Raises
+    ------
+    LookupError
+        ``<path>: no item N in a list of M values``: an index the list does not have.
+    """
     out = copy.deepcopy(base)
     for key, value in extra.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = deep_merge(out[key], value)
+        here = f"{_at}.{key}" if _at else str(key)
+        current = out.get(key)
+        if isinstance(value, dict) and isinstance(current, dict):
+            out[key] = deep_merge(current, value, here)
+        elif (isinstance(value, dict) and isinstance(current, list) and value
+              and all(isinstance(index, str) and index.isdigit() for index in value)):
+            for index, item in value.items():
+                if int(index) >= len(current):
+                    raise LookupError(f"{here}.{index}: no item {index} in a list of "
+                                      f"{len(current)} values")
+                i = int(index)
+                current[i] = (deep_merge(current[i], item, f"{here}.{index}")
+                              if isinstance(item, dict) and isinstance(current[i], dict)
+                              else copy.deepcopy(item))
         else:
             out[key] = copy.deepcopy(value)
     return out
@@ -118,8 +144,8 @@ def merged_from(extra: Any, loc: list[Any]) -> bool:
     integers), or a parent of it, from ``extra``."""
     node, merged = extra, True      # mappings are merged into the base's, lists replace
     for part in loc:
-        if isinstance(node, dict) and part in node:
-            node = node[part]
+        if isinstance(node, dict) and (part in node or str(part) in node):
+            node = node[part if part in node else str(part)]    # an item merged by index
         elif isinstance(node, list) and isinstance(part, int) and 0 <= part < len(node):
             node, merged = node[part], False
         else:

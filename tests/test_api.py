@@ -108,6 +108,28 @@ def test_replace_holds_values_to_the_file_readers_rules():
     assert [c.problem.gait.drive.left for c in grid.cases] == [2.0, 3.0, 4.0]
 
 
+def test_a_path_into_the_robots_list_of_links_sets_that_link_only():
+    """``robot_overrides.body.3.normal_area`` (the fluke's area, a path the shipped
+    calibration fits) sets that one field of that one link, in replace and as a sweep axis.
+    Before, the mapping the path created replaced the robot's list of links, and every such
+    path failed with "robot_overrides.body: Input should be a valid list"."""
+    problem = gaitopt.load(PROBLEMS / "paper_fig5.yaml")
+    robot = problem.robot
+    changed = problem.replace(**{"robot_overrides.body.3.normal_area": 0.02,
+                                 "robot_overrides.body.0.mass": 0.7})
+    assert changed.robot.body[3].normal_area == 0.02 and changed.robot.body[0].mass == 0.7
+    assert changed.robot.body[1:3] == robot.body[1:3] and changed.robot.head == robot.head
+    assert changed.robot.body[3].model_copy(update={"normal_area": robot.body[3].normal_area}) \
+        == robot.body[3]
+    with pytest.raises(gaitopt.ProblemError) as err:
+        problem.replace(**{"robot_overrides.body.4.mass": 0.7})
+    assert str(err.value) == (f"{problem.path}: robot_overrides.body.4: no item 4 in a list "
+                              "of 4 values")
+    sweep = gaitopt.load(PROBLEMS / "paper_fig8_fish_vs_dolphin.yaml").replace(
+        sweep={"robot_overrides.body.3.normal_area": [0.015, 0.02]})
+    assert [c.problem.robot.body[3].normal_area for c in sweep.cases] == [0.015, 0.02]
+
+
 def test_sweep_and_calibration_replace_as_a_problem_does():
     """Sweep.replace changes the base problem of every case (the grid as a whole section),
     Calibration.replace any path: each validated again, the original unchanged, a bad value

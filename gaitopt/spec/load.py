@@ -160,7 +160,11 @@ def load_robot(path: str | Path, overrides: dict[str, Any] | None = None,
         return found
     raw = cache.read(path) if cache is not None else read_input(path)
     if overrides:
-        raw = deep_merge(raw, overrides)
+        try:
+            raw = deep_merge(raw, overrides)
+        except LookupError as exc:
+            raise ProblemError(f"{overrides_from or '(problem)'}: robot_overrides.{exc.args[0]}") \
+                from None
     try:
         loaded = Robot.model_validate(raw), raw
     except ValidationError as err:
