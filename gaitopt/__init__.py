@@ -17,7 +17,7 @@ load(path)
 simulate(problem), optimize(problem), sweep(grid), calibrate(calibration)
     Run it; a Result (SimulationRun, OptimizationRun, SweepRun, CalibrationRun).
 Result.load(folder)
-    A result folder gaitopt wrote, read back.
+    A result folder gaitopt wrote, read back (also a Pareto front's: a ParetoRun).
 ProblemError
     Bad input: one line naming the file and the field.
 SimulationError
@@ -43,7 +43,7 @@ __version__ = "0.1.0"
 # name -> module that defines it
 _API = {
     "load": "api", "Result": "api", "SimulationRun": "api", "OptimizationRun": "api",
-    "SweepRun": "api", "CalibrationRun": "api", "Problem": "spec",
+    "SweepRun": "api", "ParetoRun": "api", "CalibrationRun": "api", "Problem": "spec",
     "ProblemError": "reader", "OutputError": "output", "SimulationError": "simulate",
 }
 VERBS = ("simulate", "optimize", "sweep", "calibrate")    # modules that are API verbs too

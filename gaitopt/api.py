@@ -54,7 +54,8 @@ from .sweep import METRICS, SweepResult, available_cpus
 # when called: a wrapper here stays thin, and a test that replaces one sees it replaced.
 
 __all__ = ["load", "simulate", "optimize", "sweep", "calibrate", "require_verb", "problem_inputs",
-           "Result", "SimulationRun", "OptimizationRun", "SweepRun", "CalibrationRun"]
+           "Result", "SimulationRun", "OptimizationRun", "SweepRun", "ParetoRun",
+           "CalibrationRun"]
 
 Loaded = Problem | Sweep | Calibration
 
@@ -225,6 +226,9 @@ class Result:
         kinds = {cls.kind: cls for cls in (SimulationRun, OptimizationRun, SweepRun,
                                            CalibrationRun)}
         cls = kinds.get(manifest.get("job"))
+        if cls is OptimizationRun and not (folder / "summary.json").exists() \
+                and (folder / "pareto.json").exists():
+            cls = ParetoRun                      # a front: `gaitopt optimize` of a pareto
         if cls is None:
             raise ProblemError(f"{folder}: a result of `gaitopt {manifest.get('job')}`, not "
                                f"of {', '.join(kinds)}")
@@ -345,6 +349,23 @@ class SweepRun(Result):
     def read(cls, folder: Path, manifest: dict[str, Any]) -> "SweepRun":
         data = _json(folder / "sweep.json")
         arrays, units = _read_csv(folder / "sweep.csv")
+        return cls(_name_from(data, folder), data, arrays, units, data.get("problem_file"))
+
+
+@dataclass(frozen=True)
+class ParetoRun(Result):
+    """A Pareto front read back (``gaitopt optimize`` of a problem with ``optimize.pareto``):
+    ``pareto.csv``'s columns as arrays (one entry per point: the speed constraint, status,
+    verified speed and energy per distance, ...), ``pareto.json``'s content. Loaded only:
+    the API's :func:`optimize` runs one optimisation, the command line traces fronts."""
+
+    kind: ClassVar[str] = "optimize"
+    files: ClassVar[tuple[str, ...]] = ("pareto.json", "pareto.csv")
+
+    @classmethod
+    def read(cls, folder: Path, manifest: dict[str, Any]) -> "ParetoRun":
+        data = _json(folder / "pareto.json")
+        arrays, units = _read_csv(folder / "pareto.csv")
         return cls(_name_from(data, folder), data, arrays, units, data.get("problem_file"))
 
 

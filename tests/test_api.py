@@ -229,6 +229,21 @@ def test_result_load_refuses_other_folders(tmp_path):
 
 
 
+def test_a_pareto_front_loads_back():
+    """A Pareto front's folder (pareto.json, pareto.csv: no summary.json) loads as a
+    ParetoRun, its points as arrays; before, Result.load said "summary.json: missing from
+    the result folder", as of a damaged optimize result."""
+    folder = ROOT / "results" / "pareto_speed_energy"
+    front = gaitopt.Result.load(folder)
+    assert type(front) is gaitopt.ParetoRun and front.details is None
+    table = (folder / "pareto.csv").read_text().splitlines()
+    assert front.arrays["point"].size == len(table) - 1 >= 2
+    assert front.units["forward_speed"] == "m/s" and front.units["energy_per_distance"] == "J/m"
+    assert front.summary == json.loads((folder / "pareto.json").read_text())
+    assert set(front.arrays["status"]) <= {"verified", "solved, not verified", "solver failed",
+                                           "failed"}
+
+
 def test_result_load_refuses_a_file_cut_short(tmp_path):
     """A result folder whose table was cut short (an interrupted copy) is refused, not read
     as a shorter result: before, half of trajectory.csv loaded as half the run with no
@@ -453,13 +468,14 @@ def test_a_warm_start_that_fails_from_its_multipliers_is_solved_from_its_point(t
 
 
 @pytest.mark.parametrize("case", ["missing", "simulate result", "other intervals",
-                                  "other kind", "other robot", "not a result"])
+                                  "other kind", "other robot", "not a result", "a front"])
 def test_warm_start_refuses_a_folder_that_does_not_fit(case, tmp_path, capsys):
     earlier = ROOT / "results" / "max_speed"
     guess, optimize = os.path.relpath(earlier, tmp_path), {}
     expect = {"missing": "is not a folder", "simulate result": "not one of `gaitopt optimize`",
               "other intervals": "shooting intervals", "other kind": "periodic optimum",
-              "other robot": "joints", "not a result": "not a gaitopt result folder"}[case]
+              "other robot": "joints", "not a result": "not a gaitopt result folder",
+              "a front": "is a Pareto front"}[case]
     if case == "missing":
         guess = "no_such_result"
     elif case == "simulate result":
@@ -471,6 +487,8 @@ def test_warm_start_refuses_a_folder_that_does_not_fit(case, tmp_path, capsys):
     elif case == "not a result":
         (tmp_path / "plain").mkdir()
         guess = "plain"
+    elif case == "a front":
+        guess = os.path.relpath(ROOT / "results" / "pareto_speed_energy", tmp_path)
     elif case == "other robot":
         copy = tmp_path / "copy"
         shutil.copytree(earlier, copy)
