@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -12,7 +15,7 @@ from gaitopt.cli import main
 from gaitopt.output import MANIFEST, read_manifest
 from gaitopt.report.animation import MOTION_FILE, load_motion
 
-from .conftest import error_line
+from .conftest import ROOT, error_line
 
 @pytest.fixture(scope="module")
 def result_dir(short_simulation):
@@ -96,6 +99,23 @@ def test_not_a_result_folder_is_one_line_exit_2(setup, expect, result_dir, tmp_p
     line = error_line(capsys)
     assert str(folder) in line and expect in line
     assert sorted(tmp_path.rglob("*")) == before          # nothing written
+
+
+def test_a_drawing_file_cut_short_is_one_line_from_the_program(result_dir, tmp_path):
+    """As the program (whose warnings filter shows ResourceWarning), a cut-short
+    animation.npz is one line: before, np.load left the file it had opened open when the
+    zip failed, and two more lines ("ResourceWarning: unclosed file ...") followed it."""
+    folder = tmp_path / "cut"
+    folder.mkdir()
+    (folder / "summary.json").write_text(json.dumps({"problem": {}}))
+    data = (result_dir / MOTION_FILE).read_bytes()
+    (folder / MOTION_FILE).write_bytes(data[: len(data) // 2])
+    done = subprocess.run([sys.executable, "-m", "gaitopt.cli", "animate", str(folder)],
+                          capture_output=True, text=True, timeout=120,
+                          env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert done.returncode == 2
+    assert done.stderr.splitlines() == [f"gaitopt: error: {folder / MOTION_FILE}: not a "
+                                        "readable .npz file (BadZipFile)"]
 
 
 @pytest.mark.parametrize("name, expect", [("swim.avi", "unsupported animation format"),

@@ -122,7 +122,8 @@ def load_solution(path: Path) -> SavedSolution:
         the shape it records.
     """
     try:
-        with np.load(Path(path), allow_pickle=False) as data:
+        # our own handle: np.load leaves the file it opened open when the zip is bad
+        with Path(path).open("rb") as fh, np.load(fh, allow_pickle=False) as data:
             if int(data["format"]) != SOLUTION_FORMAT:
                 raise ValueError(f"format {int(data['format'])}, not {SOLUTION_FORMAT}")
             w, lam_g, lam_x = (np.asarray(data[k], dtype=float) for k in ("w", "lam_g", "lam_x"))

@@ -132,7 +132,8 @@ def load_motion(path: str | Path) -> Motion:
     if not path.is_file():
         raise ValueError(f"{path}: file not found")
     try:
-        with np.load(path, allow_pickle=False) as data:
+        # our own handle: np.load leaves the file it opened open when the zip is bad
+        with path.open("rb") as fh, np.load(fh, allow_pickle=False) as data:
             arrays = {name: data[name] for name in data.files}
     except Exception as exc:           # zip, pickle or header errors: not our file
         raise ValueError(f"{path}: not a readable .npz file ({type(exc).__name__})") from None
