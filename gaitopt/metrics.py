@@ -233,9 +233,10 @@ def _energy_per_cycle(s: Samples) -> float:
 
 
 def _cost_of_transport(s: Samples) -> float:
-    distance = s.change("X")
-    return (servo_energy(s) / (s.total_mass * s.gravity * distance) if distance > 0
-            else math.nan)
+    """E / (m g d); undefined (NaN) without distance or without weight (a robot file may
+    set gravity 0: a division by it warned on the command line's stderr)."""
+    weight_distance = s.total_mass * s.gravity * s.change("X")
+    return servo_energy(s) / weight_distance if weight_distance > 0 else math.nan
 
 
 def _net_work_per_cycle(s: Samples) -> float:

@@ -10,6 +10,7 @@ a relative 1e-12 (a few hundred roundings of ~1e-16).
 from __future__ import annotations
 
 import math
+import warnings
 import typing
 
 import casadi as ca
@@ -114,6 +115,16 @@ def test_undefined_ratios_are_flagged_not_divided_by_zero():
     assert math.isnan(_value("energy_per_cycle", s))
     assert math.isnan(_value("net_work_per_distance", s))
     assert _value("net_work_per_cycle", s) == 0.0
+
+
+def test_cost_of_transport_without_weight_is_undefined_without_a_warning():
+    """A robot file may set gravity 0 (or a mode may carry no weight): E / (m g d) is then
+    undefined, NaN, computed without dividing by zero (a RuntimeWarning, which the command
+    line prints on stderr)."""
+    s = Samples.of(_Run(), total_mass=MASS, gravity=0.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert math.isnan(_value("cost_of_transport", s))
 
 
 def test_nlp_terms_equal_the_run_values_on_the_same_quantities():
