@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import csv
 import json
+import operator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, ClassVar
@@ -471,6 +472,30 @@ def optimization_run(result: OptimizationResult) -> OptimizationRun:
                            problem_inputs(problem), result)
 
 
+def _jobs(jobs: Any) -> int:
+    """``jobs`` as the command line's ``--jobs`` takes it: None for the CPUs available, else
+    a whole number >= 1 (0 was read as "the default" and 2.5 as 2 or 3 by chance).
+
+    Raises
+    ------
+    TypeError
+        Not a whole number (text, a float, a bool).
+    ValueError
+        Below 1.
+    """
+    if jobs is None:
+        return available_cpus()
+    if isinstance(jobs, bool):
+        raise TypeError(f"jobs must be a whole number of processes, got {jobs!r}")
+    try:
+        count = operator.index(jobs)
+    except TypeError:
+        raise TypeError(f"jobs must be a whole number of processes, got {jobs!r}") from None
+    if count < 1:
+        raise ValueError(f"jobs must be at least 1 (got {count})")
+    return count
+
+
 def sweep(grid: Sweep, jobs: int | None = None,
           on_result: Callable[[Any, int, int], None] | None = None) -> SweepRun:
     """Simulate every case of a sweep (cases that fail are recorded, not raised).
@@ -493,7 +518,7 @@ def sweep(grid: Sweep, jobs: int | None = None,
         raise ProblemError(f"{grid.path}: optimize: sweep() simulates each case and would "
                            "ignore this section: optimise the grid with `gaitopt sweep` "
                            "(gaitopt.jobs.sweep_job), or remove it")
-    jobs = min(jobs or available_cpus(), len(grid.cases))
+    jobs = min(_jobs(jobs), len(grid.cases))
     result = sweeps.run_sweep(grid, jobs=jobs, on_result=on_result)
     units = {m.name: m.unit for m in METRICS}
     named = {}

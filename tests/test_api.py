@@ -220,6 +220,18 @@ def test_sweep_result_loads_back(tmp_path):
     assert list(again.arrays["status"]) == ["ok", "ok"]
 
 
+def test_sweep_takes_jobs_as_the_command_line_does(tmp_path):
+    """jobs: None (the CPUs) or a whole number >= 1, as ``--jobs``; checked before any case
+    runs. Before, 0 was taken as the default, 2.5 ran, and "2" raised a TypeError from a
+    comparison inside."""
+    grid = gaitopt.load(short_file(tmp_path, "grid", sweep={"gait.angle_of_attack": [0.0]}))
+    for bad, kind in ((0, ValueError), (-1, ValueError), (2.5, TypeError), ("2", TypeError),
+                      (True, TypeError)):
+        with pytest.raises(kind, match="jobs must be"):
+            gaitopt.sweep(grid, jobs=bad)
+    assert gaitopt.sweep(grid, jobs=np.int64(1)).n_failed == 0
+
+
 def test_result_load_refuses_other_folders(tmp_path):
     with pytest.raises(gaitopt.ProblemError, match="no such folder"):
         gaitopt.Result.load(tmp_path / "missing")
