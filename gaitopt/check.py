@@ -88,10 +88,12 @@ def describe_sweep(sweep: Sweep) -> str:
     axes = " x ".join(f"{axis.name} ({len(axis.values)})" for axis in sweep.axes)
     opt = sweep.cases[0].problem.spec.optimize
     if opt is not None:                       # an optimisation sweep (gaitopt.studies)
-        t = opt.transcription
+        sizes = sorted({(t.intervals, t.substeps) for t in
+                        (case.problem.spec.optimize.transcription for case in sweep.cases)})
+        nlps = (f"{_nlp(*sizes[0])} each" if len(sizes) == 1 else    # a swept transcription
+                f"{' or '.join(_nlp(*size) for size in sizes)} by case")
         return (f"{sweep.name}: sweep {_count(len(sweep.cases), 'optimisation')} over {axes}"
-                f" ({_nlp(t.intervals, t.substeps)} each, warm-started along "
-                f"{sweep.axes[0].name})")
+                f" ({nlps}, warm-started along {sweep.axes[0].name})")
     return (f"{sweep.name}: sweep {_count(len(sweep.cases), 'case')} over {axes}, "
             f"{_count(sum(samples), 'output sample')} in all, at most {max(samples):,} per "
             "case")

@@ -713,6 +713,18 @@ def test_check_describes_the_studies(capsys):
             in capsys.readouterr().out)
 
 
+def test_check_names_each_transcription_of_a_sweep_over_it(tmp_path, capsys):
+    """A sweep over the transcription's size names each size (it said "20 intervals x 1
+    substep each" of a sweep over 20 and 40 intervals, the first case's)."""
+    raw = _optimize_raw()
+    raw["sweep"] = {"optimize.transcription.intervals": [20, 40]}
+    path = tmp_path / "grid.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    assert main(["check", str(path)]) == 0
+    assert ("(20 intervals x 1 substep or 40 intervals x 1 substep by case, warm-started "
+            "along optimize.transcription.intervals)") in capsys.readouterr().out
+
+
 # --------------------------------------------------------------------------- end to end
 def _small(**optimize) -> dict:
     """max_speed.yaml without the settling check: a few seconds a solve (its 40 intervals:
