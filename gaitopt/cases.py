@@ -49,7 +49,9 @@ def optimize_case(argument: dict[str, Any]) -> Record:
         ``objective``, ``parameters`` (the optimum's CPG parameters by name), ``metrics``
         (the sweep table's, over the objective's window of the verification simulation),
         ``energy_per_distance`` [J/m] (verified, unsmoothed), ``active`` constraints,
-        ``failures`` of the verification, ``iterations``, ``nodes`` (the body's node
+        ``failures`` of the verification, ``iterations`` (IPOPT's, of the chosen start's
+        solve and the re-solves that refined it: the last re-solve's alone were recorded,
+        5 for a sampled start that took 37 + 5), ``nodes`` (the body's node
         states, shape (6, K + 1): with ``parameters`` a warm start, :func:`warm_start_of`),
         ``paper_gait`` (the problem's own gait's speed and energy per distance),
         ``wall_time``, ``worker``, ``host``, ``run``; with ``solution`` asked for, also
@@ -72,7 +74,7 @@ def optimize_case(argument: dict[str, Any]) -> Record:
         "metrics": metrics,
         "energy_per_distance": per_distance(comp["optimised"]),
         "active": list(sol.active), "failures": list(ver.failures),
-        "iterations": sol.iterations,
+        "iterations": sum(result.solving()[k] for k in ("iterations", "refine_iterations")),
         "nodes": sol.states[:N_BODY_STATES].tolist(),
         "paper_gait": {**comp["paper_gait"],
                        "energy_per_distance": per_distance(comp["paper_gait"])},

@@ -634,6 +634,25 @@ COMPUTED = ("status", "objective", "return_status", "parameters", "metrics",
             "verified")
 
 
+def test_a_case_records_every_iteration_of_its_optimum(monkeypatch):
+    """A case's ``iterations`` (sweep.csv, starts.csv, pareto.csv) are those of its chosen
+    start's solve and of the re-solves that refined it, as ``summary.json``'s solver
+    iterations + refine_iterations: the record held the last re-solve's alone (5 for a
+    start whose solve took 37)."""
+    import gaitopt.cases as cases
+    from gaitopt.optimize.driver import run
+
+    raw = _small()
+    problem = problem_from_dict(raw, "max_speed.yaml (test variant)", PROBLEMS)
+    result = run(problem)
+    solving = result.solving()
+    assert solving["refine_iterations"] > 0        # refined: the last solve is not the first
+    monkeypatch.setattr(cases, "optimize_run", lambda problem: result)
+    record = optimize_case({"raw": raw, "where": "max_speed.yaml", "base_dir": str(PROBLEMS)})
+    assert record["iterations"] == solving["iterations"] + solving["refine_iterations"]
+    assert record["iterations"] > result.solution.iterations
+
+
 @pytest.mark.slow
 @pytest.mark.xdist_group("two_processes")    # never beside tests/test_interrupt.py (-n auto)
 def test_a_200_case_optimisation_sweep_interrupted_half_way_and_resumed(tmp_path):
