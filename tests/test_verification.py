@@ -467,6 +467,28 @@ def test_the_unperturbed_orbit_passes_the_orbit_criteria(paper_orbit):
     assert ver.figures["max_node_deviation_scaled"] < 0.3 * DOCUMENTED["node_state"]
 
 
+def test_a_periodic_optimum_not_run_from_rest_says_so_beside_verified(paper_orbit):
+    """settle_cycles: 0 turns the runs from rest off: the summary and report then name
+    what was not checked beside "verified" (MODEL.md section 7: an orbit the robot does not
+    reach is no optimum). Before, max_speed.yaml with a free angle of attack, refused by
+    those runs (settled speed 6.9 % off), read "Verified: True" with no word of them."""
+    from gaitopt.optimize.verify import NOT_FROM_REST
+    from gaitopt.report.optimization import report_markdown
+
+    result, nlp, x_rest = paper_orbit
+    assert nlp.spec.verification.settle_cycles > 0
+    checked = _reverify(paper_orbit)            # the refinement's look: a run follows
+    assert checked.skipped == () and checked.to_dict()["skipped"] == []
+    off = copy.copy(nlp)
+    off.spec = nlp.spec.model_copy(update={"verification": nlp.spec.verification.model_copy(
+        update={"settle_cycles": 0})})
+    ver = _reverify(paper_orbit, nlp=off)
+    assert ver.verified and ver.skipped == (NOT_FROM_REST,)
+    summary = {**result.summary(), "verification": ver.to_dict()}
+    report = report_markdown(summary, "orbit", race=False)
+    assert f"Verified: **True**." in report and f"**Not checked:** {NOT_FROM_REST}." in report
+
+
 def test_a_claimed_speed_off_by_more_than_the_tolerance_is_refused(paper_orbit):
     """The claim 2 tolerances above the NLP's: the speed recomputed on the orbit and the
     speed settled from rest differ from it by more than their 5e-3 (max_speed: the

@@ -51,6 +51,14 @@ from .nlp import GaitNLP, Limits, NLPSolution
 HEADING = math.pi / 2
 RECOMPUTED = {name: name for name in ("speed", "peak_moment", "rms_moment",
                                       "energy_per_distance")}
+# what a periodic optimum's verification leaves out with settle_cycles: 0. Said in the
+# summary and the report beside "verified": the orbit was checked, not that the robot reaches
+# it (MODEL.md section 7). Measured: max_speed.yaml with a free angle of attack is refused by
+# the runs from rest (settled speed 6.9 % off the claimed one), and with settle_cycles: 0 the
+# same optimum read "Verified: True" with no word of what was not checked.
+NOT_FROM_REST = ("runs from rest (optimize.verification.settle_cycles is 0): the orbit is "
+                 "checked, not that the robot reaches it from rest (heading, settled speed, "
+                 "phase lock)")
 
 
 @dataclass(frozen=True)
@@ -64,10 +72,13 @@ class Verification:
     kicked: Settled | None = None                # periodic: from rest, phases kicked (its
                                                  # outputs evaluated only if asked for)
     criteria: tuple[Criterion, ...] = ()
+    skipped: tuple[str, ...] = ()                # checks the problem turned off, and why
+                                                 # that matters (said beside ``verified``)
 
     def to_dict(self) -> dict:
         return {"verified": self.verified, "figures": self.figures,
                 "tolerances": self.tolerances, "failures": self.failures,
+                "skipped": list(self.skipped),
                 "criteria": [{"name": c.name, "value": c.value, "bound": c.bound,
                               "needs": "<=" if c.sense == "max" else ">",
                               "passed": c.passed} for c in self.criteria]}
@@ -141,9 +152,11 @@ def verify(nlp: GaitNLP, sol: NLPSolution, x_rest: np.ndarray,
         figures.update(more)
     criteria = gating_criteria(figures, V, spec.startup)
     failed = failures(criteria)
+    skipped = (NOT_FROM_REST,) if nlp.periodic and V.settle_cycles == 0 else ()
     return Verification(verified=not failed, figures=figures,
                         tolerances={c.name: c.bound for c in criteria}, failures=failed,
-                        orbit=res, settled=settled, kicked=kicked, criteria=tuple(criteria))
+                        orbit=res, settled=settled, kicked=kicked, criteria=tuple(criteria),
+                        skipped=skipped)
 
 
 def gating_criteria(figures: dict[str, float], V, startup: str = "free") -> list[Criterion]:

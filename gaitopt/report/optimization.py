@@ -207,6 +207,8 @@ def report_markdown(summary: dict, problem_name: str, race: bool = False) -> str
         lines.append(f"| {key} | {_fmt(value)} | {_fmt(tol) if tol is not None else ''} |")
     if ver["failures"]:
         lines += ["", "Failed: " + "; ".join(ver["failures"])]
+    if ver.get("skipped"):
+        lines += ["", "**Not checked:** " + "; ".join(ver["skipped"]) + "."]
     pl = summary.get("plausibility")
     if pl:
         lines += ["", "Plausibility (a flag, not a check): "
