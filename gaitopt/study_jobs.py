@@ -14,6 +14,7 @@ writes no result folder and keeps its resume folder.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import shutil
 import sys
 import time
@@ -22,7 +23,8 @@ from typing import Any, Callable
 
 from .optimize.driver import OptimizationResult
 from .spec.optimize import SampledStarts
-from .output import Outputs, default_folder, named_target
+from .optimize.warm_start import folder_of
+from .output import MANIFEST, Outputs, default_folder, named_target
 from .parallel import (Backend, CaseStore, PartialError, SchedulerError, Workers, connect,
                        copy_cases, partial_folder, problem_key, run_tasks)
 from .spec import Problem, ProblemError
@@ -110,7 +112,8 @@ def sweep_job(args: argparse.Namespace, sweep: Sweep, inputs: list[Path],
         start = time.perf_counter()
         target = _target(args.out, sweep.name, args.problem)
         tmp = outputs.folder(target)
-        key = problem_key("sweep", optimise, [c.raw for c in sweep.cases])
+        key = problem_key("sweep", optimise, [c.raw for c in sweep.cases],
+                          files_read([c.problem for c in sweep.cases]))
         folder, store, found = _resume_folder(target, key, "sweep", args.resume)
         tasks = sweep_tasks(sweep) if optimise else simulation_tasks(sweep)
         if not optimise and backend.kind != "serial":
@@ -148,6 +151,22 @@ def sweep_job(args: argparse.Namespace, sweep: Sweep, inputs: list[Path],
     return EXIT_FAILED if failed else EXIT_OK
 
 
+def files_read(problems: list[Problem]) -> list[tuple[str, str | None]]:
+    """What a run reads beyond its problem mappings, for the resume key: each robot file's
+    content and each ``initial_guess`` folder's manifest (its files and their sizes), by
+    path. A mapping names its robot by path only, so a robot file edited between an
+    interrupt and ``--resume`` was resumed: the table mixed cases of the old robot (head
+    2.4 kg: 0.6064 m/s) under the new one's name (4.0 kg: 0.5907 m/s afresh)."""
+    paths = set()
+    for problem in problems:
+        paths.add((Path(problem.base_dir) / problem.spec.robot).resolve())
+        guess = folder_of(problem)
+        if guess is not None:
+            paths.add((guess / MANIFEST).resolve())
+    return [(str(path), hashlib.sha256(path.read_bytes()).hexdigest() if path.is_file()
+             else None) for path in sorted(paths)]
+
+
 # --------------------------------------------------------------------------- optimize studies
 def optimize_job(args: argparse.Namespace, problem: Problem, inputs: list[Path],
                  progress: Progress, write_result: Callable[[Any, Path], dict]) -> int:
@@ -157,7 +176,7 @@ def optimize_job(args: argparse.Namespace, problem: Problem, inputs: list[Path],
     with Outputs("optimize", args.problem, inputs) as outputs:
         target = _target(args.out, problem.name, args.problem)
         tmp = outputs.folder(target)
-        key = problem_key("pareto" if pareto else "starts", problem.raw)
+        key = problem_key("pareto" if pareto else "starts", problem.raw, files_read([problem]))
         folder, store, found = _resume_folder(target, key, "optimize", args.resume)
         if pareto:
             code, line = _pareto(args, problem, store, progress, tmp)

@@ -13,6 +13,7 @@ import json
 import math
 import multiprocessing.forkserver
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -632,6 +633,36 @@ def _records(folder: Path) -> dict[str, dict]:
 COMPUTED = ("status", "objective", "return_status", "parameters", "metrics",
             "energy_per_distance", "active", "failures", "iterations", "paper_gait",
             "verified")
+
+
+def test_a_resume_key_changes_with_the_robot_file_and_the_warm_start(tmp_path):
+    """The resume key hashes what a run reads besides its problem mappings: each robot
+    file's content and each initial_guess folder's manifest. Measured before: a sweep
+    interrupted, its robot's head made 2.4 -> 4.0 kg, resumed its 10 stored cases of the
+    old robot (0.6064 m/s where the new one swims 0.5907 m/s afresh) under the new name."""
+    from gaitopt.parallel import problem_key
+    from gaitopt.study_jobs import files_read
+
+    robot = tmp_path / "robot.yaml"
+    robot.write_text((PROBLEMS / "robots" / "ding2011_estimated.yaml").read_text())
+    raw = _optimize_raw()
+    raw["robot"] = str(robot)
+    guess = tmp_path / "guess"
+    shutil.copytree(ROOT / "results" / "max_speed", guess)
+    raw["optimize"]["initial_guess"] = str(guess)
+
+    def key() -> str:
+        problem = problem_from_dict(raw, "p.yaml", tmp_path)
+        return problem_key("starts", problem.raw, files_read([problem]))
+
+    first = key()
+    assert key() == first                                    # nothing changed: resumable
+    robot.write_text(robot.read_text().replace("value: 2.4,", "value: 4.0,", 1))
+    second = key()
+    assert second != first
+    manifest = guess / ".gaitopt-result.json"
+    manifest.write_text(manifest.read_text().replace('"state"', ' "state"', 1))
+    assert key() != second
 
 
 def test_a_case_records_every_iteration_of_its_optimum(monkeypatch):
