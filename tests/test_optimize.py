@@ -158,6 +158,14 @@ def test_unreachable_speed_fails_cleanly_with_exit_1(tmp_path, capsys):
                                                               "greater than max"]),
     ({"kind": "transient"}, ["horizon"]),
     ({"objective": "min_energy_per_distance"}, ["min_speed"]),
+    # a weighted sum of minimisations needs the floor as one does (it ran to 12 cm/s); a
+    # weight of 0 does nothing, a negative one maximises (500 iterations, no convergence)
+    ({"objective": {"terms": {"min_energy_per_distance": 1.0}}},
+     ["weighted objective min_energy_per_distance needs 'min_speed'"]),
+    ({"objective": {"terms": {"max_speed": 1.0, "min_peak_moment": -1.0}}},
+     ["optimize.objective.terms.min_peak_moment", "greater than 0"]),
+    ({"objective": {"terms": {"max_speed": 1.0, "min_peak_moment": 0.0}}},
+     ["optimize.objective.terms.min_peak_moment", "greater than 0"]),
     ({"objective": "max_sped"}, ["optimize.objective"]),
     ({"mean_pitch": 0.1}, ["exactly one"]),
     ({"level_window": True}, ["level_window is for transient problems"]),

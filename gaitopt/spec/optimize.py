@@ -60,9 +60,13 @@ Objective = Literal["max_speed", "min_peak_moment", "min_rms_moment", "min_energ
 
 
 class Weighted(Frozen):
-    """A weighted sum of objectives, each normalised by its value for the initial guess."""
+    """A weighted sum of objectives, each normalised by its value for the initial guess.
 
-    terms: dict[Objective, float] = Field(min_length=1)
+    Each weight is positive: a negative one turns its minimisation into a maximisation
+    (``min_peak_moment: -1`` asked for the largest moment, and IPOPT ran its 500 iterations
+    without converging), and a zero weight a term that does nothing."""
+
+    terms: dict[Objective, Annotated[float, Field(gt=0)]] = Field(min_length=1)
 
 
 class Transcription(Frozen):
@@ -305,11 +309,16 @@ class OptimizeSpec(Frozen):
             if window > self.horizon:
                 raise ValueError(f"final_window {window} s is longer than horizon "
                                  f"{self.horizon} s")
-        minimising = self.objective != "max_speed"
-        if minimising and self.objective != "max_speed" and self.min_speed is None \
-                and not isinstance(self.objective, Weighted):
-            raise ValueError(f"objective '{self.objective}' needs 'min_speed' (otherwise the "
-                             "optimum is to stand still)")
+        # a weighted sum without max_speed minimises only: it needs the speed floor too
+        # ({terms: {min_energy_per_distance: 1}} ran to 12 cm/s, its frequency at its bound)
+        weighted = isinstance(self.objective, Weighted)
+        minimising = ("max_speed" not in self.objective.terms if weighted
+                      else self.objective != "max_speed")
+        if minimising and self.min_speed is None:
+            named = ("weighted objective " + " + ".join(self.objective.terms) if weighted
+                     else f"objective '{self.objective}'")
+            raise ValueError(f"{named} needs 'min_speed' (otherwise the optimum is to stand "
+                             "still)")
         check_studies(self)
         return self
 
