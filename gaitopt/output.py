@@ -176,13 +176,18 @@ def changed_since_written(folder: Path, manifest: dict, names: Iterable[str]) ->
 
 
 def add_to_manifest(folder: Path, name: str) -> None:
-    """Record an entry written later into a gaitopt result folder (e.g. by ``animate``)."""
+    """Record an entry written later into a gaitopt result folder (e.g. by ``animate``),
+    with its size (also when it replaced an entry of that name)."""
     data = read_manifest(folder)
-    if data is None or name in data["entries"]:
+    if data is None:
         return
-    data["entries"] = sorted([*data["entries"], name])
-    if isinstance(data.get("sizes"), dict) and (size := _size(folder / name)) is not None:
-        data["sizes"][name] = size
+    sizes = data.get("sizes")
+    size = _size(folder / name)
+    if name in data["entries"] and (not isinstance(sizes, dict) or sizes.get(name) == size):
+        return
+    data["entries"] = sorted({*data["entries"], name})
+    if isinstance(sizes, dict) and size is not None:
+        sizes[name] = size
     scratch = folder / f".{MANIFEST}.{os.getpid()}.partial"
     try:
         scratch.write_text(json.dumps(data, indent=2) + "\n")

@@ -101,6 +101,22 @@ def test_not_a_result_folder_is_one_line_exit_2(setup, expect, result_dir, tmp_p
     assert sorted(tmp_path.rglob("*")) == before          # nothing written
 
 
+def test_the_manifest_records_the_size_of_each_animation_written_into_the_folder(
+        result_dir, tmp_path):
+    """animate's GIF is listed in the folder's manifest with its size, also when a second
+    animate replaces it with one of another length (the size was recorded only the first
+    time: a check of the folder's sizes would then call gaitopt's own file edited)."""
+    import shutil
+
+    folder = tmp_path / "copy"
+    shutil.copytree(result_dir, folder)
+    for seconds in ("0.2", "0.4"):
+        assert main(["animate", str(folder), "--max-seconds", seconds]) == 0
+        manifest = read_manifest(folder)
+        assert "animation.gif" in manifest["entries"]
+        assert manifest["sizes"]["animation.gif"] == (folder / "animation.gif").stat().st_size
+
+
 def test_a_drawing_file_cut_short_is_one_line_from_the_program(result_dir, tmp_path):
     """As the program (whose warnings filter shows ResourceWarning), a cut-short
     animation.npz is one line: before, np.load left the file it had opened open when the
