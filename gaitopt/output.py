@@ -410,6 +410,10 @@ class Outputs:
         for path in self.inputs:
             if _inside(path, target.real):
                 raise target.refuse(f"contains the input file {path.name}")
+        outer = next((p for p in target.real.parents if read_manifest(p) is not None), None)
+        if outer is not None:     # it would add entries its manifest does not list: a rerun
+            raise target.refuse(  # into that result would then be refused until moved
+                f"is inside the gaitopt result folder {outer}: write it beside that folder")
         with interrupt.deferred(), self._mutex:   # lock and scratch registered together
             self._make_parents(target)
             staged = _StagedFolder(target, self.job, self.problem)

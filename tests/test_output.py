@@ -223,6 +223,22 @@ def test_a_folder_containing_an_input_file_is_refused(tmp_path, capsys, no_work)
     assert snapshot(tmp_path) == before
 
 
+def test_a_folder_inside_a_gaitopt_result_is_refused(tmp_path, capsys, no_work):
+    """A result written inside another (``--out earlier/sub``, or deeper) is refused before
+    any work: before, it was written, the earlier result then held entries its manifest
+    does not list, and a rerun into it was refused until they were moved."""
+    earlier = tmp_path / "earlier"
+    earlier.mkdir()
+    (earlier / MANIFEST).write_text(json.dumps({"tool": "gaitopt", "state": "complete",
+                                                "entries": []}))
+    problem = short_problem(tmp_path / "work")
+    before = snapshot(tmp_path)
+    for out in (earlier / "sub", earlier / "a" / "b"):
+        refused(["simulate", str(problem), "--out", str(out), "--quiet"], capsys,
+                f"is inside the gaitopt result folder {earlier}")
+    assert snapshot(tmp_path) == before
+
+
 def test_entries_added_to_a_gaitopt_result_are_not_deleted(tmp_path, capsys):
     out = tmp_path / "out"
     problem = short_problem(tmp_path / "work")
