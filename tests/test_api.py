@@ -480,14 +480,17 @@ def test_a_warm_start_that_fails_from_its_multipliers_is_solved_from_its_point(t
 
 
 @pytest.mark.parametrize("case", ["missing", "simulate result", "other intervals",
-                                  "other kind", "other robot", "not a result", "a front"])
+                                  "other kind", "other robot", "not a result", "a front",
+                                  "text parameter", "null parameter", "nan node"])
 def test_warm_start_refuses_a_folder_that_does_not_fit(case, tmp_path, capsys):
     earlier = ROOT / "results" / "max_speed"
     guess, optimize = os.path.relpath(earlier, tmp_path), {}
     expect = {"missing": "is not a folder", "simulate result": "not one of `gaitopt optimize`",
               "other intervals": "shooting intervals", "other kind": "periodic optimum",
               "other robot": "joints", "not a result": "not a gaitopt result folder",
-              "a front": "is a Pareto front"}[case]
+              "a front": "is a Pareto front", "text parameter": "are not numbers",
+              "null parameter": "not a finite number (frequency)",
+              "nan node": "orbit is not finite"}[case]
     if case == "missing":
         guess = "no_such_result"
     elif case == "simulate result":
@@ -501,6 +504,26 @@ def test_warm_start_refuses_a_folder_that_does_not_fit(case, tmp_path, capsys):
         guess = "plain"
     elif case == "a front":
         guess = os.path.relpath(ROOT / "results" / "pareto_speed_energy", tmp_path)
+    elif case in ("text parameter", "null parameter", "nan node"):
+        # edited: a traceback (float('x')) or a start of NaN (null) before. The copy's
+        # manifest has no sizes, as the shipped results' (the size check is another test's)
+        copy = tmp_path / "copy"
+        shutil.copytree(earlier, copy)
+        manifest = json.loads((copy / MANIFEST).read_text())
+        manifest.pop("sizes", None)
+        (copy / MANIFEST).write_text(json.dumps(manifest))
+        if case == "nan node":
+            path_csv = copy / "trajectory.csv"
+            lines = path_csv.read_text().splitlines(keepends=True)
+            cells = lines[1].split(",")
+            cells[1] = "nan"                                    # X at the first node
+            lines[1] = ",".join(cells)
+            path_csv.write_text("".join(lines))
+        else:
+            summary = json.loads((copy / "summary.json").read_text())
+            summary["parameters"]["frequency"] = ["x"] if case == "text parameter" else [None]
+            (copy / "summary.json").write_text(json.dumps(summary))
+        guess = "copy"
     elif case == "other robot":
         copy = tmp_path / "copy"
         shutil.copytree(earlier, copy)

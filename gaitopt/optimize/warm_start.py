@@ -271,8 +271,16 @@ def read_warm_start(problem: Problem) -> WarmStart | None:
         raise refuse("has a trajectory.csv that is not numeric") from None
     g = n // K
     body = table[::g, [header.index(c) for c in BODY_COLUMNS]].T
-    theta = {name: np.atleast_1d(np.asarray(value, dtype=float))
-             for name, value in parameters.items()}
+    if not np.all(np.isfinite(body)):
+        raise refuse("has a trajectory.csv whose orbit is not finite numbers (nan, inf)")
+    try:                                   # numbers only: an edited summary held text
+        theta = {name: np.atleast_1d(np.asarray(value, dtype=float))
+                 for name, value in parameters.items()}
+    except (TypeError, ValueError, AttributeError) as exc:
+        raise refuse(f"holds parameters that are not numbers ({quote(str(exc))})") from None
+    bad = next((name for name, value in theta.items() if not np.all(np.isfinite(value))), None)
+    if bad is not None:                    # null (NaN) or inf: no start to begin from
+        raise refuse(f"holds a parameter that is not a finite number ({bad})")
     solution, missing = None, ""
     if not (folder / SOLUTION_FILE).is_file():
         missing = f"the folder has no {SOLUTION_FILE}: written before gaitopt saved one"
