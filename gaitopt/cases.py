@@ -51,7 +51,7 @@ def optimize_case(argument: dict[str, Any]) -> Record:
         ``energy_per_distance`` [J/m] (verified, unsmoothed), ``active`` constraints,
         ``failures`` of the verification, ``iterations`` (IPOPT's, of the chosen start's
         solve and the re-solves that refined it: the last re-solve's alone were recorded,
-        5 for a sampled start that took 37 + 5), ``nodes`` (the body's node
+        6 where summary.json says 37 + 6), ``nodes`` (the body's node
         states, shape (6, K + 1): with ``parameters`` a warm start, :func:`warm_start_of`),
         ``paper_gait`` (the problem's own gait's speed and energy per distance),
         ``wall_time``, ``worker``, ``host``, ``run``; with ``solution`` asked for, also

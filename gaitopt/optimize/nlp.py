@@ -426,7 +426,7 @@ class GaitNLP:
                 lo[sl] = np.maximum(lo[sl], self.relay_amplitude)
         if self.held_fins:                       # fish mode: held fins, at the gait's values
             fins = th.start + self.tl.slice("amplitudes").start + self.model.topology.n_body
-            lo[fins] = hi[fins] = 0.0            # (their oscillators relay to no joint)
+            lo[fins] = hi[fins] = 0.0            # (joint 1 locks through joint 2, not them)
             for name in ("fin_phase", "angle_of_attack"):
                 sl = self.tl.slice(name)
                 lo[th.start + sl.start:th.start + sl.stop] = \
