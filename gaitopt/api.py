@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import csv
 import json
+import operator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, ClassVar
@@ -41,7 +42,7 @@ from .calibrate import CALIBRATE_KEY, Calibration, CalibrationResult, calibratio
 from .optimize import driver
 from .optimize.driver import OptimizationResult
 from .optimize.warm_start import SOLUTION_FILE, save_solution
-from .output import Outputs, named_target, read_manifest
+from .output import Outputs, changed_since_written, named_target, read_manifest
 from .reader import ProblemError, read_input
 from .spec import SWEEP_KEY, Problem, RobotCache, Sweep, problem_from_dict, sweep_from_dict
 from .report import animation, figures, optimization, sweep_figures
@@ -54,7 +55,8 @@ from .sweep import METRICS, SweepResult, available_cpus
 # when called: a wrapper here stays thin, and a test that replaces one sees it replaced.
 
 __all__ = ["load", "simulate", "optimize", "sweep", "calibrate", "require_verb", "problem_inputs",
-           "Result", "SimulationRun", "OptimizationRun", "SweepRun", "CalibrationRun"]
+           "Result", "SimulationRun", "OptimizationRun", "SweepRun", "ParetoRun",
+           "CalibrationRun"]
 
 Loaded = Problem | Sweep | Calibration
 
@@ -133,6 +135,10 @@ def _read_csv(path: Path) -> tuple[dict[str, np.ndarray], dict[str, str]]:
     if not rows:
         raise ProblemError(f"{path}: empty table")
     header, body = rows[0], rows[1:]
+    ragged = next((i for i, row in enumerate(body, 2) if len(row) != len(header)), None)
+    if ragged is not None:            # a row cut short: the table is not whole
+        raise ProblemError(f"{path}: line {ragged} has {len(body[ragged - 2])} cells, the "
+                           f"header {len(header)}")
     named = {}
     for j, key in enumerate(header):
         cells = [row[j] if j < len(row) else "" for row in body]
@@ -221,12 +227,18 @@ class Result:
         kinds = {cls.kind: cls for cls in (SimulationRun, OptimizationRun, SweepRun,
                                            CalibrationRun)}
         cls = kinds.get(manifest.get("job"))
+        if cls is OptimizationRun and not (folder / "summary.json").exists() \
+                and (folder / "pareto.json").exists():
+            cls = ParetoRun                      # a front: `gaitopt optimize` of a pareto
         if cls is None:
             raise ProblemError(f"{folder}: a result of `gaitopt {manifest.get('job')}`, not "
                                f"of {', '.join(kinds)}")
         missing = [f for f in cls.files if not (folder / f).is_file()]
         if missing:
             raise ProblemError(f"{folder}: {missing[0]}: missing from the result folder")
+        changed = changed_since_written(folder, manifest, cls.files)
+        if changed:
+            raise ProblemError(f"{folder}: {changed}")
         return cls.read(folder, manifest)
 
     @classmethod
@@ -342,6 +354,23 @@ class SweepRun(Result):
 
 
 @dataclass(frozen=True)
+class ParetoRun(Result):
+    """A Pareto front read back (``gaitopt optimize`` of a problem with ``optimize.pareto``):
+    ``pareto.csv``'s columns as arrays (one entry per point: the speed constraint, status,
+    verified speed and energy per distance, ...), ``pareto.json``'s content. Loaded only:
+    the API's :func:`optimize` runs one optimisation, the command line traces fronts."""
+
+    kind: ClassVar[str] = "optimize"
+    files: ClassVar[tuple[str, ...]] = ("pareto.json", "pareto.csv")
+
+    @classmethod
+    def read(cls, folder: Path, manifest: dict[str, Any]) -> "ParetoRun":
+        data = _json(folder / "pareto.json")
+        arrays, units = _read_csv(folder / "pareto.csv")
+        return cls(_name_from(data, folder), data, arrays, units, data.get("problem_file"))
+
+
+@dataclass(frozen=True)
 class CalibrationRun(Result):
     """The result of :func:`calibrate`: per fitted parameter (in order) the arrays
     ``estimate``, ``fitted``, ``min``, ``max`` (SI; ``units`` gives each parameter's unit
@@ -443,6 +472,30 @@ def optimization_run(result: OptimizationResult) -> OptimizationRun:
                            problem_inputs(problem), result)
 
 
+def _jobs(jobs: Any) -> int:
+    """``jobs`` as the command line's ``--jobs`` takes it: None for the CPUs available, else
+    a whole number >= 1 (0 was read as "the default" and 2.5 as 2 or 3 by chance).
+
+    Raises
+    ------
+    TypeError
+        Not a whole number (text, a float, a bool).
+    ValueError
+        Below 1.
+    """
+    if jobs is None:
+        return available_cpus()
+    if isinstance(jobs, bool):
+        raise TypeError(f"jobs must be a whole number of processes, got {jobs!r}")
+    try:
+        count = operator.index(jobs)
+    except TypeError:
+        raise TypeError(f"jobs must be a whole number of processes, got {jobs!r}") from None
+    if count < 1:
+        raise ValueError(f"jobs must be at least 1 (got {count})")
+    return count
+
+
 def sweep(grid: Sweep, jobs: int | None = None,
           on_result: Callable[[Any, int, int], None] | None = None) -> SweepRun:
     """Simulate every case of a sweep (cases that fail are recorded, not raised).
@@ -465,7 +518,7 @@ def sweep(grid: Sweep, jobs: int | None = None,
         raise ProblemError(f"{grid.path}: optimize: sweep() simulates each case and would "
                            "ignore this section: optimise the grid with `gaitopt sweep` "
                            "(gaitopt.jobs.sweep_job), or remove it")
-    jobs = min(jobs or available_cpus(), len(grid.cases))
+    jobs = min(_jobs(jobs), len(grid.cases))
     result = sweeps.run_sweep(grid, jobs=jobs, on_result=on_result)
     units = {m.name: m.unit for m in METRICS}
     named = {}

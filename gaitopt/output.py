@@ -36,6 +36,7 @@ import os
 import re
 import secrets
 import shutil
+import stat
 import threading
 from dataclasses import dataclass
 from pathlib import Path
@@ -136,20 +137,57 @@ def entries(folder: Path) -> list[str]:
     return sorted(e for e in found if e != MANIFEST)
 
 
+def _size(path: Path) -> int | None:
+    """A regular file's size in bytes (links not followed); None for anything else."""
+    try:
+        info = path.lstat()
+    except OSError:
+        return None
+    return info.st_size if stat.S_ISREG(info.st_mode) else None
+
+
 def _write_manifest(folder: Path, state: str, job: str, problem: str | None) -> None:
+    listed = entries(folder) if state == "complete" else []
+    sizes = {e: n for e in listed if (n := _size(folder / e)) is not None}
     data = {"tool": TOOL, "version": __version__, "job": job, "problem": problem,
             "written": datetime.datetime.now(datetime.timezone.utc).isoformat(
                 timespec="seconds"),
-            "state": state, "entries": entries(folder) if state == "complete" else []}
+            "state": state, "entries": listed, "sizes": sizes}
     (folder / MANIFEST).write_text(json.dumps(data, indent=2) + "\n")
 
 
+def changed_since_written(folder: Path, manifest: dict, names: Iterable[str]) -> str | None:
+    """Why a file of a result folder is not as gaitopt wrote it, or None.
+
+    The manifest records each file's size (``sizes``): a file cut short (a copy interrupted,
+    a full disk outside gaitopt's own atomic write) or edited to another length differs from
+    it, and a reader would otherwise take the rows left for the whole result. A manifest
+    written before sizes were recorded cannot tell: None.
+    """
+    sizes = manifest.get("sizes")
+    if not isinstance(sizes, dict):
+        return None
+    for name in names:
+        recorded, now = sizes.get(name), _size(folder / name)
+        if isinstance(recorded, int) and now != recorded:
+            return (f"{name}: {now:,} bytes, but gaitopt wrote {recorded:,} (cut short or "
+                    "edited since)" if now is not None else f"{name}: no longer a file")
+    return None
+
+
 def add_to_manifest(folder: Path, name: str) -> None:
-    """Record an entry written later into a gaitopt result folder (e.g. by ``animate``)."""
+    """Record an entry written later into a gaitopt result folder (e.g. by ``animate``),
+    with its size (also when it replaced an entry of that name)."""
     data = read_manifest(folder)
-    if data is None or name in data["entries"]:
+    if data is None:
         return
-    data["entries"] = sorted([*data["entries"], name])
+    sizes = data.get("sizes")
+    size = _size(folder / name)
+    if name in data["entries"] and (not isinstance(sizes, dict) or sizes.get(name) == size):
+        return
+    data["entries"] = sorted({*data["entries"], name})
+    if isinstance(sizes, dict) and size is not None:
+        sizes[name] = size
     scratch = folder / f".{MANIFEST}.{os.getpid()}.partial"
     try:
         scratch.write_text(json.dumps(data, indent=2) + "\n")
@@ -372,6 +410,10 @@ class Outputs:
         for path in self.inputs:
             if _inside(path, target.real):
                 raise target.refuse(f"contains the input file {path.name}")
+        outer = next((p for p in target.real.parents if read_manifest(p) is not None), None)
+        if outer is not None:     # it would add entries its manifest does not list: a rerun
+            raise target.refuse(  # into that result would then be refused until moved
+                f"is inside the gaitopt result folder {outer}: write it beside that folder")
         with interrupt.deferred(), self._mutex:   # lock and scratch registered together
             self._make_parents(target)
             staged = _StagedFolder(target, self.job, self.problem)

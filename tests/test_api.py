@@ -20,6 +20,7 @@ import yaml
 
 import gaitopt
 from gaitopt.cli import main
+from gaitopt.output import MANIFEST
 from gaitopt.serialize import dumps
 
 from .conftest import PROBLEMS, ROOT, error_line
@@ -81,6 +82,52 @@ def test_replace_revalidates_and_leaves_the_original_alone():
         message = str(err.value)
         assert message.startswith(f"{where}: {field}: ") and problem_text in message
         assert "\n" not in message
+
+
+def test_replace_holds_values_to_the_file_readers_rules():
+    """A value given through replace is held to what a file may give (reader's rules: no
+    number above 1e9 in magnitude, none that is not finite), and NumPy numbers are numbers:
+    before, replace bypassed the reader, so a head of 1e300 kg (refused in a file) reached
+    CVODES and failed there, while np.int64(2), from np.arange, was refused as no number."""
+    problem = gaitopt.load(PROBLEMS / "paper_fig5.yaml")
+    sweep = gaitopt.load(PROBLEMS / "paper_fig8_fish_vs_dolphin.yaml")
+    calibration = gaitopt.load(PROBLEMS / "calibrate_paper.yaml")
+    for loaded in (problem, sweep, calibration):
+        for change, field in (({"robot_overrides.head.mass": 1e300}, "robot_overrides.head.mass"),
+                              ({"gait.phase_lags": (1.0, 1.0, math.nan)}, "gait.phase_lags.2")):
+            with pytest.raises(gaitopt.ProblemError) as err:
+                loaded.replace(**change)
+            assert str(err.value).startswith(f"{loaded.path}: {field}: ")
+            assert "at most 1e9" in str(err.value) and "\n" not in str(err.value)
+    faster = problem.replace(**{"gait.frequency": np.int64(2), "cpg.amplitude_scales.4":
+                                np.float32(0.25), "gait.phase_lags": np.array([1.0, 1.2, 1.4])})
+    assert faster.spec.frequency == 2.0 and faster.cpg.amplitude_scales[4] == 0.25
+    assert faster.gait.phase_lags == [1.0, 1.2, 1.4]
+    assert type(faster.raw["gait"]["frequency"]) is int            # stored as the file would
+    grid = sweep.replace(sweep={"gait.drive.both": np.arange(2, 5)})
+    assert [c.problem.gait.drive.left for c in grid.cases] == [2.0, 3.0, 4.0]
+
+
+def test_a_path_into_the_robots_list_of_links_sets_that_link_only():
+    """``robot_overrides.body.3.normal_area`` (the fluke's area, a path the shipped
+    calibration fits) sets that one field of that one link, in replace and as a sweep axis.
+    Before, the mapping the path created replaced the robot's list of links, and every such
+    path failed with "robot_overrides.body: Input should be a valid list"."""
+    problem = gaitopt.load(PROBLEMS / "paper_fig5.yaml")
+    robot = problem.robot
+    changed = problem.replace(**{"robot_overrides.body.3.normal_area": 0.02,
+                                 "robot_overrides.body.0.mass": 0.7})
+    assert changed.robot.body[3].normal_area == 0.02 and changed.robot.body[0].mass == 0.7
+    assert changed.robot.body[1:3] == robot.body[1:3] and changed.robot.head == robot.head
+    assert changed.robot.body[3].model_copy(update={"normal_area": robot.body[3].normal_area}) \
+        == robot.body[3]
+    with pytest.raises(gaitopt.ProblemError) as err:
+        problem.replace(**{"robot_overrides.body.4.mass": 0.7})
+    assert str(err.value) == (f"{problem.path}: robot_overrides.body.4: no item 4 in a list "
+                              "of 4 values")
+    sweep = gaitopt.load(PROBLEMS / "paper_fig8_fish_vs_dolphin.yaml").replace(
+        sweep={"robot_overrides.body.3.normal_area": [0.015, 0.02]})
+    assert [c.problem.robot.body[3].normal_area for c in sweep.cases] == [0.015, 0.02]
 
 
 def test_sweep_and_calibration_replace_as_a_problem_does():
@@ -173,6 +220,18 @@ def test_sweep_result_loads_back(tmp_path):
     assert list(again.arrays["status"]) == ["ok", "ok"]
 
 
+def test_sweep_takes_jobs_as_the_command_line_does(tmp_path):
+    """jobs: None (the CPUs) or a whole number >= 1, as ``--jobs``; checked before any case
+    runs. Before, 0 was taken as the default, 2.5 ran, and "2" raised a TypeError from a
+    comparison inside."""
+    grid = gaitopt.load(short_file(tmp_path, "grid", sweep={"gait.angle_of_attack": [0.0]}))
+    for bad, kind in ((0, ValueError), (-1, ValueError), (2.5, TypeError), ("2", TypeError),
+                      (True, TypeError)):
+        with pytest.raises(kind, match="jobs must be"):
+            gaitopt.sweep(grid, jobs=bad)
+    assert gaitopt.sweep(grid, jobs=np.int64(1)).n_failed == 0
+
+
 def test_result_load_refuses_other_folders(tmp_path):
     with pytest.raises(gaitopt.ProblemError, match="no such folder"):
         gaitopt.Result.load(tmp_path / "missing")
@@ -180,6 +239,47 @@ def test_result_load_refuses_other_folders(tmp_path):
     with pytest.raises(gaitopt.ProblemError, match="not a gaitopt result folder"):
         gaitopt.Result.load(tmp_path / "plain")
 
+
+
+def test_a_pareto_front_loads_back():
+    """A Pareto front's folder (pareto.json, pareto.csv: no summary.json) loads as a
+    ParetoRun, its points as arrays; before, Result.load said "summary.json: missing from
+    the result folder", as of a damaged optimize result."""
+    folder = ROOT / "results" / "pareto_speed_energy"
+    front = gaitopt.Result.load(folder)
+    assert type(front) is gaitopt.ParetoRun and front.details is None
+    table = (folder / "pareto.csv").read_text().splitlines()
+    assert front.arrays["point"].size == len(table) - 1 >= 2
+    assert front.units["forward_speed"] == "m/s" and front.units["energy_per_distance"] == "J/m"
+    assert front.summary == json.loads((folder / "pareto.json").read_text())
+    assert set(front.arrays["status"]) <= {"verified", "solved, not verified", "solver failed",
+                                           "failed"}
+
+
+def test_result_load_refuses_a_file_cut_short(tmp_path):
+    """A result folder whose table was cut short (an interrupted copy) is refused, not read
+    as a shorter result: before, half of trajectory.csv loaded as half the run with no
+    word. The manifest's recorded sizes catch a cut at any byte, also at a line's end; a
+    folder written before sizes were recorded still refuses a row cut mid-line."""
+    run = gaitopt.simulate(gaitopt.load(short_file(tmp_path)))
+    run.save(tmp_path / "whole")
+    assert gaitopt.Result.load(tmp_path / "whole").arrays["t"].size == run.arrays["t"].size
+    table = (tmp_path / "whole" / "trajectory.csv").read_text()
+    lines = table.splitlines(keepends=True)
+    half = "".join(lines[: len(lines) // 2])
+    row = lines[len(lines) // 2]
+    for name, text in (("at a line's end", half),
+                       ("mid-line", half + row[: row.index(",") + 1])):   # a row of 2 cells
+        cut = tmp_path / name
+        shutil.copytree(tmp_path / "whole", cut)
+        (cut / "trajectory.csv").write_text(text)
+        with pytest.raises(gaitopt.ProblemError, match="trajectory.csv: .* but gaitopt wrote"):
+            gaitopt.Result.load(cut)
+    manifest = json.loads((tmp_path / "mid-line" / MANIFEST).read_text())
+    del manifest["sizes"]                                 # as gaitopt wrote before sizes
+    (tmp_path / "mid-line" / MANIFEST).write_text(json.dumps(manifest))
+    with pytest.raises(gaitopt.ProblemError, match=r"trajectory.csv: line \d+ has \d+ cells"):
+        gaitopt.Result.load(tmp_path / "mid-line")
 
 def test_api_tour_example_runs(tmp_path):
     """examples/api_tour.py, as a user runs it (its own process, a folder of its own)."""
@@ -380,13 +480,17 @@ def test_a_warm_start_that_fails_from_its_multipliers_is_solved_from_its_point(t
 
 
 @pytest.mark.parametrize("case", ["missing", "simulate result", "other intervals",
-                                  "other kind", "other robot", "not a result"])
+                                  "other kind", "other robot", "not a result", "a front",
+                                  "text parameter", "null parameter", "nan node"])
 def test_warm_start_refuses_a_folder_that_does_not_fit(case, tmp_path, capsys):
     earlier = ROOT / "results" / "max_speed"
     guess, optimize = os.path.relpath(earlier, tmp_path), {}
     expect = {"missing": "is not a folder", "simulate result": "not one of `gaitopt optimize`",
               "other intervals": "shooting intervals", "other kind": "periodic optimum",
-              "other robot": "joints", "not a result": "not a gaitopt result folder"}[case]
+              "other robot": "joints", "not a result": "not a gaitopt result folder",
+              "a front": "is a Pareto front", "text parameter": "are not numbers",
+              "null parameter": "not a finite number (frequency)",
+              "nan node": "orbit is not finite"}[case]
     if case == "missing":
         guess = "no_such_result"
     elif case == "simulate result":
@@ -398,6 +502,28 @@ def test_warm_start_refuses_a_folder_that_does_not_fit(case, tmp_path, capsys):
     elif case == "not a result":
         (tmp_path / "plain").mkdir()
         guess = "plain"
+    elif case == "a front":
+        guess = os.path.relpath(ROOT / "results" / "pareto_speed_energy", tmp_path)
+    elif case in ("text parameter", "null parameter", "nan node"):
+        # edited: a traceback (float('x')) or a start of NaN (null) before. The copy's
+        # manifest has no sizes, as the shipped results' (the size check is another test's)
+        copy = tmp_path / "copy"
+        shutil.copytree(earlier, copy)
+        manifest = json.loads((copy / MANIFEST).read_text())
+        manifest.pop("sizes", None)
+        (copy / MANIFEST).write_text(json.dumps(manifest))
+        if case == "nan node":
+            path_csv = copy / "trajectory.csv"
+            lines = path_csv.read_text().splitlines(keepends=True)
+            cells = lines[1].split(",")
+            cells[1] = "nan"                                    # X at the first node
+            lines[1] = ",".join(cells)
+            path_csv.write_text("".join(lines))
+        else:
+            summary = json.loads((copy / "summary.json").read_text())
+            summary["parameters"]["frequency"] = ["x"] if case == "text parameter" else [None]
+            (copy / "summary.json").write_text(json.dumps(summary))
+        guess = "copy"
     elif case == "other robot":
         copy = tmp_path / "copy"
         shutil.copytree(earlier, copy)

@@ -13,6 +13,7 @@ import json
 import math
 import multiprocessing.forkserver
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -634,6 +635,55 @@ COMPUTED = ("status", "objective", "return_status", "parameters", "metrics",
             "verified")
 
 
+def test_a_resume_key_changes_with_the_robot_file_and_the_warm_start(tmp_path):
+    """The resume key hashes what a run reads besides its problem mappings: each robot
+    file's content and each initial_guess folder's manifest. Measured before: a sweep
+    interrupted, its robot's head made 2.4 -> 4.0 kg, resumed its 10 stored cases of the
+    old robot (0.6064 m/s where the new one swims 0.5907 m/s afresh) under the new name."""
+    from gaitopt.parallel import problem_key
+    from gaitopt.study_jobs import files_read
+
+    robot = tmp_path / "robot.yaml"
+    robot.write_text((PROBLEMS / "robots" / "ding2011_estimated.yaml").read_text())
+    raw = _optimize_raw()
+    raw["robot"] = str(robot)
+    guess = tmp_path / "guess"
+    shutil.copytree(ROOT / "results" / "max_speed", guess)
+    raw["optimize"]["initial_guess"] = str(guess)
+
+    def key() -> str:
+        problem = problem_from_dict(raw, "p.yaml", tmp_path)
+        return problem_key("starts", problem.raw, files_read([problem]))
+
+    first = key()
+    assert key() == first                                    # nothing changed: resumable
+    robot.write_text(robot.read_text().replace("value: 2.4,", "value: 4.0,", 1))
+    second = key()
+    assert second != first
+    manifest = guess / ".gaitopt-result.json"
+    manifest.write_text(manifest.read_text().replace('"state"', ' "state"', 1))
+    assert key() != second
+
+
+def test_a_case_records_every_iteration_of_its_optimum(monkeypatch):
+    """A case's ``iterations`` (sweep.csv, starts.csv, pareto.csv) are those of its chosen
+    start's solve and of the re-solves that refined it, as ``summary.json``'s solver
+    iterations + refine_iterations: the record held the last re-solve's alone (5 for a
+    start whose solve took 37)."""
+    import gaitopt.cases as cases
+    from gaitopt.optimize.driver import run
+
+    raw = _small()
+    problem = problem_from_dict(raw, "max_speed.yaml (test variant)", PROBLEMS)
+    result = run(problem)
+    solving = result.solving()
+    assert solving["refine_iterations"] > 0        # refined: the last solve is not the first
+    monkeypatch.setattr(cases, "optimize_run", lambda problem: result)
+    record = optimize_case({"raw": raw, "where": "max_speed.yaml", "base_dir": str(PROBLEMS)})
+    assert record["iterations"] == solving["iterations"] + solving["refine_iterations"]
+    assert record["iterations"] > result.solution.iterations
+
+
 @pytest.mark.slow
 @pytest.mark.xdist_group("two_processes")    # never beside tests/test_interrupt.py (-n auto)
 def test_a_200_case_optimisation_sweep_interrupted_half_way_and_resumed(tmp_path):
@@ -711,6 +761,18 @@ def test_check_describes_the_studies(capsys):
     assert main(["check", str(PROBLEMS / "pareto_speed_energy.yaml")]) == 0
     assert ("a Pareto front of max_speed and min_energy_per_distance: 10 optimisations"
             in capsys.readouterr().out)
+
+
+def test_check_names_each_transcription_of_a_sweep_over_it(tmp_path, capsys):
+    """A sweep over the transcription's size names each size (it said "20 intervals x 1
+    substep each" of a sweep over 20 and 40 intervals, the first case's)."""
+    raw = _optimize_raw()
+    raw["sweep"] = {"optimize.transcription.intervals": [20, 40]}
+    path = tmp_path / "grid.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    assert main(["check", str(path)]) == 0
+    assert ("(20 intervals x 1 substep or 40 intervals x 1 substep by case, warm-started "
+            "along optimize.transcription.intervals)") in capsys.readouterr().out
 
 
 # --------------------------------------------------------------------------- end to end

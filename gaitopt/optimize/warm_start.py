@@ -38,7 +38,7 @@ from typing import Any, Callable
 import numpy as np
 
 from .. import interrupt
-from ..output import read_manifest
+from ..output import changed_since_written, read_manifest
 from ..spec import Problem
 from ..reader import ProblemError, quote
 from ..shooting import N_BODY_STATES
@@ -122,7 +122,8 @@ def load_solution(path: Path) -> SavedSolution:
         the shape it records.
     """
     try:
-        with np.load(Path(path), allow_pickle=False) as data:
+        # our own handle: np.load leaves the file it opened open when the zip is bad
+        with Path(path).open("rb") as fh, np.load(fh, allow_pickle=False) as data:
             if int(data["format"]) != SOLUTION_FORMAT:
                 raise ValueError(f"format {int(data['format'])}, not {SOLUTION_FORMAT}")
             w, lam_g, lam_x = (np.asarray(data[k], dtype=float) for k in ("w", "lam_g", "lam_x"))
@@ -234,6 +235,11 @@ def read_warm_start(problem: Problem) -> WarmStart | None:
         what = "not a gaitopt result folder" if manifest is None else \
             f"a result of `gaitopt {manifest.get('job')}`"
         raise refuse(f"is {what}, not one of `gaitopt optimize`")
+    if not (folder / "summary.json").exists() and (folder / "pareto.json").exists():
+        raise refuse("is a Pareto front (many optima): name the folder of one optimisation")
+    changed = changed_since_written(folder, manifest, ("summary.json", "trajectory.csv"))
+    if changed:
+        raise refuse(f"is not as gaitopt wrote it: {changed}")
     try:
         summary = json.loads((folder / "summary.json").read_text())
         with (folder / "trajectory.csv").open(newline="") as fh:
@@ -265,8 +271,16 @@ def read_warm_start(problem: Problem) -> WarmStart | None:
         raise refuse("has a trajectory.csv that is not numeric") from None
     g = n // K
     body = table[::g, [header.index(c) for c in BODY_COLUMNS]].T
-    theta = {name: np.atleast_1d(np.asarray(value, dtype=float))
-             for name, value in parameters.items()}
+    if not np.all(np.isfinite(body)):
+        raise refuse("has a trajectory.csv whose orbit is not finite numbers (nan, inf)")
+    try:                                   # numbers only: an edited summary held text
+        theta = {name: np.atleast_1d(np.asarray(value, dtype=float))
+                 for name, value in parameters.items()}
+    except (TypeError, ValueError, AttributeError) as exc:
+        raise refuse(f"holds parameters that are not numbers ({quote(str(exc))})") from None
+    bad = next((name for name, value in theta.items() if not np.all(np.isfinite(value))), None)
+    if bad is not None:                    # null (NaN) or inf: no start to begin from
+        raise refuse(f"holds a parameter that is not a finite number ({bad})")
     solution, missing = None, ""
     if not (folder / SOLUTION_FILE).is_file():
         missing = f"the folder has no {SOLUTION_FILE}: written before gaitopt saved one"
