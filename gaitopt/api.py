@@ -30,33 +30,34 @@ import csv
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, ClassVar
+from typing import TYPE_CHECKING, Any, Callable, ClassVar
 
 import numpy as np
 
-from . import calibrate as calibration_jobs
 from . import simulate as simulation
-from . import sweep as sweeps
-from .calibrate import CALIBRATE_KEY, Calibration, CalibrationResult, calibration_from_dict
-from .optimize import driver
-from .optimize.driver import OptimizationResult
-from .optimize.warm_start import SOLUTION_FILE, save_solution
 from .output import Outputs, named_target, read_manifest
 from .reader import ProblemError, read_input
 from .spec import SWEEP_KEY, Problem, RobotCache, Sweep, problem_from_dict, sweep_from_dict
-from .report import animation, figures, optimization, sweep_figures
-from .report import calibration as calibration_report
+from .report import animation, figures
 from .serialize import dumps, plain
 from .simulate import SimulationResult
-from .sweep import METRICS, SweepResult, available_cpus
+
+if TYPE_CHECKING:
+    from .calibrate import Calibration, CalibrationResult
+    from .optimize.driver import OptimizationResult
+    from .sweep import SweepResult
+
+    Loaded = Problem | Sweep | Calibration        # what load() returns
 
 # The library's functions are called through their modules (``simulation.simulate``), bound
 # when called: a wrapper here stays thin, and a test that replaces one sees it replaced.
+# The modules of simulate's path are imported here; those of the other verbs (the optimiser,
+# the calibration, the sweeps and their figures) where those verbs run, so that a process
+# that only simulates (``gaitopt simulate``) does not import them (docs/measurements.md,
+# "A small job's own cost").
 
 __all__ = ["load", "simulate", "optimize", "sweep", "calibrate", "require_verb", "problem_inputs",
            "Result", "SimulationRun", "OptimizationRun", "SweepRun", "CalibrationRun"]
-
-Loaded = Problem | Sweep | Calibration
 
 
 # --------------------------------------------------------------------------- loading
@@ -80,11 +81,15 @@ def load(path: str | Path) -> Loaded:
     ProblemError
         One line naming the file, the field and the problem.
     """
+    from .spec.calibrate import CALIBRATE_KEY
+
     path = Path(path)
     raw = read_input(path)
     if SWEEP_KEY in raw:
         return sweep_from_dict(raw, str(path), path.parent)
     if CALIBRATE_KEY in raw:
+        from .calibrate import calibration_from_dict
+
         return calibration_from_dict(raw, str(path), path.parent)
     return problem_from_dict(raw, str(path), path.parent, RobotCache())
 
@@ -302,6 +307,9 @@ class OptimizationRun(SimulationRun):
         """Write the result's files; ``race``: also ``race.gif`` (the paper gait and the
         optimum side by side, about half of a small problem's run; ``--no-animation`` skips
         it)."""
+        from .optimize.warm_start import SOLUTION_FILE, save_solution
+        from .report import optimization
+
         result: OptimizationResult = self.details
         (folder / "summary.json").write_text(dumps(self.summary) + "\n")
         result.verification.orbit.save_csv(folder / "trajectory.csv")
@@ -329,6 +337,8 @@ class SweepRun(Result):
         return int(self.summary["n_failed"])
 
     def write(self, folder: Path) -> None:
+        from .report import sweep_figures
+
         result: SweepResult = self.details
         result.save_csv(folder / "sweep.csv")
         (folder / "sweep.json").write_text(dumps(self.summary) + "\n")
@@ -352,6 +362,9 @@ class CalibrationRun(Result):
     files: ClassVar[tuple[str, ...]] = ("calibration.json",)
 
     def write(self, folder: Path) -> None:
+        from . import calibrate as calibration_jobs
+        from .report import calibration as calibration_report
+
         result: CalibrationResult = self.details
         (folder / "calibration.json").write_text(dumps(self.summary) + "\n")
         (folder / "calibration.md").write_text(calibration_jobs.report_markdown(result))
@@ -431,6 +444,8 @@ def optimize(problem: Problem, callback: Callable[[int, float, float], None] | N
         a Pareto front: :func:`gaitopt.optimize.driver.require_one_optimisation`), which
         ``gaitopt optimize`` runs.
     """
+    from .optimize import driver
+
     return optimization_run(driver.run(problem, callback=callback, stage=stage))
 
 
@@ -465,9 +480,11 @@ def sweep(grid: Sweep, jobs: int | None = None,
         raise ProblemError(f"{grid.path}: optimize: sweep() simulates each case and would "
                            "ignore this section: optimise the grid with `gaitopt sweep` "
                            "(gaitopt.jobs.sweep_job), or remove it")
-    jobs = min(jobs or available_cpus(), len(grid.cases))
+    from . import sweep as sweeps
+
+    jobs = min(jobs or sweeps.available_cpus(), len(grid.cases))
     result = sweeps.run_sweep(grid, jobs=jobs, on_result=on_result)
-    units = {m.name: m.unit for m in METRICS}
+    units = {m.name: m.unit for m in sweeps.METRICS}
     named = {}
     rows = result.rows()
     for key in rows[0]:
@@ -498,6 +515,8 @@ def calibrate(calibration: Calibration,
     CalibrationRun
         Also when the solver failed or a target is not met (``summary["status"]``).
     """
+    from . import calibrate as calibration_jobs
+
     result = calibration_jobs.run_calibration(calibration, stage=stage)
     data = plain(result.to_json())
     arrays, units = _parameter_arrays(data)

@@ -24,23 +24,15 @@ from pathlib import Path
 from typing import Literal
 
 from . import api
-from .calibrate import check_robot_output, load_calibration, robot_file_text, \
-    written_by_calibrate
-from .check import check
-from .codegen import cache_dir, cache_info, clear_cache
-from .optimize.heading import notice as tail_notice
 from .output import Outputs, Target, default_folder, named_target
 from . import spec
-from .spec import is_study, load_robot
 from .progress import QUIET, Display
 from .reader import ProblemError
-from .report.animation import MAX_FRAMES, MOTION_FILE, animate, frame_count, load_motion
-from . import reproduction
-from .report.paper import ReportConfig
-from .report.validation import write_report
 from .simulate import SimulationError
-from .sweep import available_cpus
-from .validation.run import ValidationConfig, run as run_validation
+
+# A job imports the modules of its own verb where it runs (the optimiser, the calibration,
+# the reports, the animation): a process runs one job, and ``gaitopt simulate`` need not
+# import the others' (docs/measurements.md, "A small job's own cost").
 
 Stream = Literal["out", "error"]
 
@@ -118,6 +110,8 @@ class Destination:
 
 def check_job(problem_file: str) -> Outcome:
     """Validate only: one line of the work the file asks for."""
+    from .check import check
+
     return Outcome.of(False, ("out", f"{problem_file}: valid: {check(problem_file)}"))
 
 
@@ -125,6 +119,8 @@ def cache_job(action: Literal["info", "clear"]) -> Outcome:
     """``gaitopt cache info``: the compile cache's folder, entries, size, per-kind counts and
     bad entries; ``gaitopt cache clear``: remove gaitopt's own files from it (nothing else);
     failed if a file could not be removed."""
+    from .codegen import cache_dir, cache_info, clear_cache
+
     folder = cache_dir()
     if folder.exists() and not folder.is_dir():
         raise ProblemError(f"{folder}: the compile cache (GAITOPT_CACHE) is not a folder")
@@ -176,8 +172,10 @@ def optimize_job(problem_file: str, out: str | None = None,
     """``gaitopt optimize``: failed if the solver failed or the optimum is not verified
     (the status and diagnostics are written all the same); ``race``: with ``race.gif``
     (``--no-animation``: without)."""
+    from .optimize.heading import notice as tail_notice
+
     problem = spec.read(problem_file)     # a missing optimize: section fails in run()
-    if is_study(problem.spec.optimize):              # sampled starts, a Pareto front
+    if spec.is_study(problem.spec.optimize):              # sampled starts, a Pareto front
         from . import study_jobs     # scipy and Dask: imported by the runs that use them
         return _study(study_jobs.optimize_job(
             execution.arguments(problem_file, out, display), problem,
@@ -229,6 +227,8 @@ def sweep_job(problem_file: str, out: str | None = None, execution: Execution = 
               display: Display = QUIET) -> Outcome:
     """``gaitopt sweep``: every case; failed if any case failed (the table and figures are
     written all the same, the failed cases recorded with their errors)."""
+    from .sweep import available_cpus
+
     grid = spec.read_sweep(problem_file)             # every case validated before any runs
     jobs = min(execution.jobs or available_cpus(), len(grid.cases))
     where = Destination(out, problem_file)
@@ -259,6 +259,9 @@ def calibrate_job(problem_file: str, out: str | None = None, write_robot: str | 
                   display: Display = QUIET) -> Outcome:
     """``gaitopt calibrate``: failed if the solver failed, the simulation disagrees or a
     target is not met (everything is written all the same)."""
+    from .calibrate import check_robot_output, load_calibration, robot_file_text, \
+        written_by_calibrate
+
     cal = load_calibration(problem_file)
     if write_robot is not None:
         check_robot_output(cal)
@@ -277,7 +280,7 @@ def calibrate_job(problem_file: str, out: str | None = None, write_robot: str | 
         result, data = run.details, run.summary
         if robot is not None and result.fit.success:   # (a robot file not written: left)
             robot.write_text(robot_file_text(result, f"gaitopt calibrate {problem_file}"))
-            load_robot(robot)                   # the written file must load as a robot
+            spec.load_robot(robot)              # the written file must load as a robot
     fitted = ", ".join(f"{p['path']} = {p['fitted']:.4g}" for p in data["parameters"])
     lines: list[tuple[Stream, str]] = [("out", (
         f"{cal.name}: {result.status}; {fitted}; residuals "
@@ -306,6 +309,8 @@ def calibrate_job(problem_file: str, out: str | None = None, write_robot: str | 
 def animate_job(result_dir: str, out: str | None = None, fps: float = 25.0,
                 speedup: float = 1.0, max_seconds: float | None = None) -> Outcome:
     """``gaitopt animate``: a result folder's saved motion drawn (no re-simulation)."""
+    from .report.animation import MAX_FRAMES, MOTION_FILE, animate, frame_count, load_motion
+
     folder = Path(result_dir)
     if not folder.is_dir():
         raise ProblemError(f"{folder}: not a result folder (no such folder)")
@@ -379,6 +384,10 @@ def paper_report_job(problems: str = "problems", out: str | None = None,
                      execution: Execution = Execution(), display: Display = QUIET) -> Outcome:
     """``gaitopt report paper``: Figs. 5-8 and the calibration; failed (nothing written) if a
     computation failed."""
+    from . import reproduction
+    from .report.paper import ReportConfig
+    from .sweep import available_cpus
+
     config = ReportConfig.paper(problems)
     files = [config.fig5, config.fig6, config.fig7, config.fig8, config.calibration]
     for path in files:
@@ -402,6 +411,9 @@ def paper_report_job(problems: str = "problems", out: str | None = None,
 def validation_report_job(problems: str = "problems", out: str | None = None,
                           display: Display = QUIET) -> Outcome:
     """``gaitopt report validation`` (Kelasidi et al.'s Mamba, Lighthill's thrust)."""
+    from .report.validation import write_report
+    from .validation.run import ValidationConfig, run as run_validation
+
     config = ValidationConfig.shipped(problems)
     folder, target = _report_target(out, "validation")
     try:
