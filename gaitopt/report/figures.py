@@ -166,11 +166,34 @@ def joints_figure(result: SimulationResult, title: str = "") -> Figure:
 
 
 def save_figure(fig: Figure, path: Path, dpi: int = DPI) -> Path:
-    """Write a figure as PNG (creating its folder) and release its memory."""
+    """Write a figure as PNG (creating its folder) and release its memory.
+
+    Drawn once: the figure is rendered on an Agg canvas at ``dpi`` (its layout engine, if
+    any, runs in that draw) and the canvas's pixels written with
+    :func:`matplotlib.image.imsave`, as ``savefig`` writes them. ``savefig`` of a figure with
+    a layout engine (``layout="constrained"``, every figure here) draws it twice, once
+    without rendering to run the layout and once to render: 0.08 s of CPU a figure of
+    about 0.5 (docs/measurements.md, "A small job's own cost"); the file is byte-identical.
+    The frame is the figure's own: a matplotlibrc's ``savefig.*`` settings (a tight
+    bounding box, another face colour) do not apply, as in the animations' frames.
+
+    Raises
+    ------
+    ValueError
+        ``path`` does not end in ``.png``.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.image import imsave
+
     path = Path(path)
+    if path.suffix.lower() != ".png":
+        raise ValueError(f"{path}: save_figure writes PNG files only (.png)")
     path.parent.mkdir(parents=True, exist_ok=True)
     try:
-        fig.savefig(path, dpi=dpi)
+        canvas = FigureCanvasAgg(fig)
+        fig.set_dpi(dpi)
+        canvas.draw()
+        imsave(path, canvas.buffer_rgba(), format="png", dpi=dpi)
     finally:
         fig.clear()
     return path
