@@ -166,7 +166,7 @@ def joints_figure(result: SimulationResult, title: str = "") -> Figure:
 
 
 def save_figure(fig: Figure, path: Path, dpi: int = DPI) -> Path:
-    """Write a figure as PNG (creating its folder) and release its memory.
+    """Write a figure as PNG (creating its folder).
 
     Drawn once: the figure is rendered on an Agg canvas at ``dpi`` (its layout engine, if
     any, runs in that draw) and the canvas's pixels written with
@@ -176,6 +176,11 @@ def save_figure(fig: Figure, path: Path, dpi: int = DPI) -> Path:
     about 0.5 (docs/measurements.md, "A small job's own cost"); the file is byte-identical.
     The frame is the figure's own: a matplotlibrc's ``savefig.*`` settings (a tight
     bounding box, another face colour) do not apply, as in the animations' frames.
+
+    The figure is not cleared after: its artists refer to each other, so the garbage
+    collector frees them whether or not it is, and ``Figure.clear`` sets every axes up
+    anew (0.03 s a figure; 25 Fig. 5 figures in one process peaked at 146 MB of memory
+    cleared, 147 MB not).
 
     Raises
     ------
@@ -189,13 +194,10 @@ def save_figure(fig: Figure, path: Path, dpi: int = DPI) -> Path:
     if path.suffix.lower() != ".png":
         raise ValueError(f"{path}: save_figure writes PNG files only (.png)")
     path.parent.mkdir(parents=True, exist_ok=True)
-    try:
-        canvas = FigureCanvasAgg(fig)
-        fig.set_dpi(dpi)
-        canvas.draw()
-        imsave(path, canvas.buffer_rgba(), format="png", dpi=dpi)
-    finally:
-        fig.clear()
+    canvas = FigureCanvasAgg(fig)
+    fig.set_dpi(dpi)
+    canvas.draw()
+    imsave(path, canvas.buffer_rgba(), format="png", dpi=dpi)
     return path
 
 
