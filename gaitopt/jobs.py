@@ -175,7 +175,7 @@ def optimize_job(problem_file: str, out: str | None = None,
     from .optimize.heading import notice as tail_notice
 
     problem = spec.read(problem_file)     # a missing optimize: section fails in run()
-    if spec.is_study(problem.spec.optimize):              # sampled starts, a Pareto front
+    if spec.is_study(problem.spec.optimize):         # sampled starts, a Pareto front
         from . import study_jobs     # scipy and Dask: imported by the runs that use them
         return _study(study_jobs.optimize_job(
             execution.arguments(problem_file, out, display), problem,
