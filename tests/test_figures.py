@@ -11,7 +11,8 @@ from PIL import Image
 
 from gaitopt.problem import problem_from_dict
 from gaitopt.report.animation import animate, frame_indices
-from gaitopt.report.figures import fig5_figure, joints_figure, simulation_figures, unit
+from gaitopt.report.figures import (fig5_figure, joints_figure, save_figure, simulation_figures,
+                                    unit)
 from gaitopt.simulate import simulate
 
 PROBLEMS = Path(__file__).resolve().parents[1] / "problems"
@@ -35,6 +36,20 @@ def test_simulation_figures_writes_two_pngs(result, tmp_path):
             assert im.width > 500 and im.height > 500
             # not a blank canvas: plenty of non-white pixels
             assert np.mean(np.asarray(im.convert("L")) < 200) > 0.01
+
+
+@pytest.mark.parametrize("dpi", [90, 120])
+def test_save_figure_writes_what_savefig_writes(result, tmp_path, dpi):
+    """save_figure draws a constrained-layout figure once on its own Agg canvas instead of
+    calling savefig (which draws it twice): the file must stay the one savefig writes, byte
+    for byte, at the default and another resolution (a changed matplotlib that lays out or
+    encodes differently in the two paths fails here, not silently in a report)."""
+    ours = save_figure(fig5_figure(result, "paper_fig5"), tmp_path / "ours.png", dpi=dpi)
+    theirs = tmp_path / "theirs.png"
+    fig5_figure(result, "paper_fig5").savefig(theirs, dpi=dpi)
+    assert ours.read_bytes() == theirs.read_bytes()
+    with pytest.raises(ValueError, match=r"\.png"):
+        save_figure(fig5_figure(result), tmp_path / "fig.svg")
 
 
 def test_fig5_panels_units_and_average_speed(result):
