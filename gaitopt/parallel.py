@@ -129,6 +129,7 @@ SCHEDULER_HTTP = {"dashboard_address": "127.0.0.1:0"}
 # is a process of `python -m dask spec` that imports the same modules.
 PARTIAL_MANIFEST = "gaitopt-resume.json"
 CASES = "cases"
+SEAL, RECORD = "seal", "record"     # a stored case file: {"seal": hash, "record": {...}}
 
 Record = dict[str, Any]
 
@@ -214,34 +215,68 @@ def wants_executor(args: argparse.Namespace) -> bool:
 class CaseStore:
     """Finished cases' records, one JSON file each under ``folder/cases``.
 
+    Each file is sealed: it holds, beside the record, a hash of the record's text, its case
+    id and the partial run's problem key (:data:`SEAL`). :meth:`get` returns a record only if
+    the seal matches, so a file edited by hand (``{"status": "ok"}`` in place of a case's
+    record), copied from another case or from another problem's partial run, is not taken
+    as finished: the case is computed again, as a torn file's is. Recomputing, not refusing
+    the run, because the other cases' records are sound and the one in doubt costs one case;
+    the ids of the files set aside are in :attr:`refused` for the caller to say so.
+
     Parameters
     ----------
     folder : Path
-        The run's partial-work folder (created by :func:`partial_folder`).
+        The run's partial-work folder (created by :func:`partial_folder`; its manifest's
+        key enters the seal).
     """
 
     def __init__(self, folder: Path):
         self.folder = Path(folder) / CASES
         self.folder.mkdir(parents=True, exist_ok=True)
+        try:
+            self.key = str(json.loads((Path(folder) / PARTIAL_MANIFEST).read_text())["key"])
+        except (OSError, ValueError, KeyError, TypeError):
+            self.key = ""
+        self.refused: set[str] = set()
 
     def _path(self, case_id: str) -> Path:
         return self.folder / f"{case_id}.json"
 
+    def _seal(self, case_id: str, text: str) -> str:
+        return hashlib.sha256(json.dumps([self.key, case_id, text]).encode()).hexdigest()
+
+    @staticmethod
+    def _text(record: Record) -> str:
+        """The record's canonical text (what the seal hashes; a read-back record gives the
+        same text: JSON floats round-trip exactly, NaN and infinities as Python's tokens)."""
+        return json.dumps(record, default=float, allow_nan=True, sort_keys=True)
+
     def get(self, case_id: str) -> Record | None:
-        """The record of a finished case, or None (a torn or unreadable file: not finished)."""
+        """The record of a finished case, or None: no file, a torn or unreadable one (not
+        finished), or one whose seal does not match its record (added to :attr:`refused`)."""
         try:
-            return json.loads(self._path(case_id).read_text())
+            stored = json.loads(self._path(case_id).read_text())
         except (OSError, ValueError):
             return None
+        record = stored.get(RECORD) if isinstance(stored, dict) else None
+        if (not isinstance(record, dict)
+                or stored.get(SEAL) != self._seal(case_id, self._text(record))):
+            self.refused.add(case_id)
+            return None
+        self.refused.discard(case_id)
+        return record
 
     def put(self, case_id: str, record: Record) -> None:
-        """Write a record atomically (a reader sees the whole file or none)."""
+        """Write a record atomically (a reader sees the whole file or none), sealed."""
         tmp = self.folder / f".{case_id}.json.tmp"
-        tmp.write_text(json.dumps(record, default=float, allow_nan=True))
+        text = self._text(record)
+        tmp.write_text(f'{{"{SEAL}": "{self._seal(case_id, text)}", "{RECORD}": {text}}}')
         os.replace(tmp, self._path(case_id))
 
     def ids(self) -> list[str]:
-        return sorted(p.stem for p in self.folder.glob("*.json"))
+        """The ids of the finished cases (files whose seal matches)."""
+        return [i for i in sorted(p.stem for p in self.folder.glob("*.json"))
+                if self.get(i) is not None]
 
 
 def problem_key(*parts: Any) -> str:
@@ -301,8 +336,9 @@ def copy_cases(folder: Path, destination: Path) -> None:
         return
     out = Path(destination) / CASES
     out.mkdir(parents=True, exist_ok=True)
-    for path in sorted(src.glob("*.json")):
-        (out / path.name).write_text(dumps(json.loads(path.read_text()), indent=None) + "\n")
+    store = CaseStore(folder)
+    for case_id in store.ids():
+        (out / f"{case_id}.json").write_text(dumps(store.get(case_id), indent=None) + "\n")
 
 
 # --------------------------------------------------------------------------- running

@@ -71,7 +71,15 @@ def _resume_folder(target, key: str, job: str, resume: bool) -> tuple[Path, Case
         folder, found = partial_folder(target.path, key, job, resume)
     except PartialError as exc:
         raise ProblemError(str(exc)) from None
-    return folder, CaseStore(folder), found
+    store = CaseStore(folder)
+    store.ids()                                  # (reads every file: fills store.refused)
+    if store.refused:
+        shown = ", ".join(sorted(store.refused)[:5]) + (", ..." if len(store.refused) > 5
+                                                        else "")
+        print(f"gaitopt: warning: --resume: {len(store.refused)} stored case record(s) not "
+              f"as this run wrote them (edited, or another case's or run's): computed again "
+              f"({shown})", file=sys.stderr)
+    return folder, store, found
 
 
 class _Counter:

@@ -85,6 +85,44 @@ def test_store_resume_and_chains_serially(tmp_path):
     assert partial_folder(tmp_path / "out", "key2", "test", resume=False)[1] == 0
 
 
+def test_a_stored_record_edited_or_moved_is_computed_again(tmp_path):
+    """A case file of the partial run edited to ``{"status": "ok"}`` was trusted by
+    --resume (the table took it as the case's record); so would be a record edited in one
+    field, another case's file copied in its place, or a file of another problem's partial
+    run. The store seals each record (its text, case id and the run's key): any of these is
+    not a finished case, is computed again, and is named in ``refused``."""
+    folder, _ = partial_folder(tmp_path / "out", "key1", "test", resume=False)
+    tasks = [Task(f"t{i}", _square, {"x": i}) for i in range(4)]
+    first = run_tasks(tasks, Backend("serial"), CaseStore(folder))
+    cases = folder / "cases"
+    (cases / "t0.json").write_text('{"status": "ok"}')                      # hand-made
+    edited = json.loads((cases / "t1.json").read_text())
+    edited["record"]["value"] = 99                                        # one field
+    (cases / "t1.json").write_text(json.dumps(edited))
+    shutil.copy(cases / "t3.json", cases / "t2.json")                     # another case's
+    other, _ = partial_folder(tmp_path / "other", "key2", "test", resume=False)
+    run_tasks([Task("t3", _square, {"x": 5})], Backend("serial"), CaseStore(other))
+    shutil.copy(other / "cases" / "t3.json", cases / "t3.json")           # another run's
+    store = CaseStore(folder)
+    assert partial_folder(tmp_path / "out", "key1", "test", resume=True)[1] == 0
+    assert store.ids() == [] and store.refused == {"t0", "t1", "t2", "t3"}
+    again = run_tasks(tasks, Backend("serial"), store)
+    assert again == first                                     # all four computed again
+    assert CaseStore(folder).ids() == ["t0", "t1", "t2", "t3"]
+
+
+def test_resume_says_which_stored_records_it_computed_again(tmp_path, capsys):
+    """The CLI's --resume names the case files it did not trust (one line on stderr)."""
+    from gaitopt.study_jobs import _resume_folder
+    target = SimpleNamespace(path=tmp_path / "out")
+    folder, store, _ = _resume_folder(target, "k", "sweep", False)
+    store.put("case00001", {"status": "ok", "value": 1})
+    (folder / "cases" / "case00002.json").write_text('{"status": "ok"}')
+    _, store, found = _resume_folder(target, "k", "sweep", True)
+    assert found == 1 and store.refused == {"case00002"}
+    assert "1 stored case record(s) not as this run wrote them" in capsys.readouterr().err
+
+
 def _strict(text: str):
     """json.loads refusing Python's NaN/Infinity tokens (not JSON)."""
     def refuse(token):
