@@ -247,9 +247,10 @@ class CaseStore:
 
     @staticmethod
     def _text(record: Record) -> str:
-        """The record's canonical text (what the seal hashes; a read-back record gives the
-        same text: JSON floats round-trip exactly, NaN and infinities as Python's tokens)."""
-        return json.dumps(record, default=float, allow_nan=True, sort_keys=True)
+        """The record's text (what the seal hashes). A read-back record gives the same text:
+        JSON floats round-trip exactly, NaN and infinities as Python's tokens, and the keys
+        keep their order (not sorted: the tables print a record's mappings in its order)."""
+        return json.dumps(record, default=float, allow_nan=True)
 
     def get(self, case_id: str) -> Record | None:
         """The record of a finished case, or None: no file, a torn or unreadable one (not
