@@ -311,7 +311,7 @@ class OptimizationRun(SimulationRun):
         return self.summary.get("status") == "verified"
 
     def write(self, folder: Path, race: bool = True) -> None:
-        """Write the result's files; ``race``: also ``race.gif`` (the paper gait and the
+        """Write the result's files; ``race``: also ``race.gif`` (the problem's own gait and the
         optimum side by side, about half of a small problem's run; ``--no-animation`` skips
         it)."""
         result: OptimizationResult = self.details

@@ -208,7 +208,7 @@ def optimize_job(problem_file: str, out: str | None = None,
                                           f"in {shown}"))
     speed, work = comp["optimised"]["forward_speed"], result.solving()
     line = (f"{problem.name}: {data['objective']['name']} -> forward speed "
-            f"{speed * 100:.2f} cm/s (paper gait {comp['paper_gait']['forward_speed'] * 100:.2f}"
+            f"{speed * 100:.2f} cm/s (own gait {comp['paper_gait']['forward_speed'] * 100:.2f}"
             f"), peak |M_Theta| {comp['optimised']['peak_abs_moment']:.3f} N*m, "
             f"{work['iterations']}"
             + (f" + {work['refine_iterations']} refining" if work["refine_iterations"] else "")

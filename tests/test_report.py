@@ -197,3 +197,16 @@ def test_an_optimum_report_names_an_empty_parameter_group():
     summary["parameters"]["phase_lags"] = []
     text = report_markdown(summary, "one_link")
     assert "| phase_lags | none for this robot | rad |" in text
+
+
+def test_an_optimum_report_names_the_problem_s_gait_not_the_paper_s():
+    """The gait an optimum is compared with is the problem's own ``gait:`` (on the problem's
+    robot): the report called it "the paper's gait" whatever gait or robot the problem set.
+    The label says what it is; summary.json's key (``paper_gait``, read by Result.load) stays."""
+    from gaitopt.report.optimization import report_markdown
+    root = Path(__file__).resolve().parents[1]
+    summary = json.loads((root / "results" / "max_speed" / "summary.json").read_text())
+    assert "paper_gait" in summary["comparison"]
+    text = report_markdown(summary, "another_robot")
+    assert "paper gait" not in text.lower() and "paper's gait" not in text
+    assert "| quantity | own gait | optimised | unit |" in text

@@ -83,7 +83,9 @@ class OptimizationResult:
                 "solve_time_s": chosen["solve_time_s"] + sum(r["solve_time_s"] for r in steps)}
 
     def comparison(self) -> dict[str, dict[str, float]]:
-        """The paper's gait against the optimum: steady-state figures of merit."""
+        """The problem's own gait (its ``gait:``) against the optimum: steady-state figures of
+        merit. The key ``paper_gait`` is kept for the result files Result.load reads; the
+        gait is the paper's only where the problem sets the paper's values."""
         g, mass = self.problem.robot.gravity, self.total_mass
         orbit = self.verification.orbit
         if self.problem.spec.optimize.kind == "periodic":   # steady cycles against the orbit
