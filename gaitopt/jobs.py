@@ -221,7 +221,8 @@ def optimize_job(problem_file: str, out: str | None = None,
     if not result.verification.verified:
         return Outcome.of(True, *notices, ("out", line), (
             "error", f"{problem_file}: solved but NOT verified by simulation: "
-                     + "; ".join(result.verification.failures)))
+                     + "; ".join(result.verification.failures)
+                     + (f" ({result.verification.hint})" if result.verification.hint else "")))
     return Outcome.of(False, *notices, ("out", line))
 
 

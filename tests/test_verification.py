@@ -489,6 +489,28 @@ def test_a_periodic_optimum_not_run_from_rest_says_so_beside_verified(paper_orbi
     assert f"Verified: **True**." in report and f"**Not checked:** {NOT_FROM_REST}." in report
 
 
+def test_a_grid_criterion_that_fails_says_to_refine_the_grid():
+    """min_peak_moment at 40 intervals was refused (objective_rel_error 1.2 %, bound 0.5 %)
+    with no word that it is the grid's error: at 80 intervals it is verified (gaitopt
+    optimize, the shipped problem with intervals 40 / 80). A failed grid criterion now names
+    the grid and a doubled one; a run from rest that fails does not (more intervals do not
+    change the gait's settling), nor does a grid already at the limit suggest doubling it."""
+    from gaitopt.limits import MAX_NLP_STEPS
+    from gaitopt.optimize.verify import GRID_CRITERIA, grid_hint
+    from gaitopt.spec.optimize import Transcription
+    grid = Transcription(intervals=40, substeps=1)
+    off = Criterion("objective_rel_error", 0.0122, 0.005)
+    hint = grid_hint([off, Criterion("speed_rel_error", 0.001, 0.005)], grid)
+    assert "objective_rel_error" in hint and "speed_rel_error" not in hint
+    assert "40 intervals x 1 RK4 substeps" in hint and "intervals (e.g. 80)" in hint
+    assert grid_hint([Criterion("objective_rel_error", 0.004, 0.005)], grid) == ""
+    from_rest = Criterion("settled_speed_rel_difference", 0.07, 0.005)
+    assert from_rest.name not in GRID_CRITERIA and grid_hint([from_rest], grid) == ""
+    full = Transcription(intervals=2000, substeps=MAX_NLP_STEPS // 2000)
+    assert f"near its limit of {MAX_NLP_STEPS:,}" in grid_hint([off], full)
+    assert "substeps (e.g. 4)" in grid_hint([off], Transcription(intervals=1500, substeps=2))
+
+
 def test_a_claimed_speed_off_by_more_than_the_tolerance_is_refused(paper_orbit):
     """The claim 2 tolerances above the NLP's: the speed recomputed on the orbit and the
     speed settled from rest differ from it by more than their 5e-3 (max_speed: the

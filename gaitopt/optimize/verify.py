@@ -37,6 +37,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from ..limits import MAX_INTERVALS, MAX_NLP_STEPS
 from ..metrics import OBJECTIVES, Samples, evaluate, peak_servo_usage
 from ..fromrest import (Criterion, SettleRule, Settled, aligned_orbit_difference, failures,
                         heading_error, l_phases, motion_rows, perturbed_start, phase_lock_error,
@@ -74,11 +75,13 @@ class Verification:
     criteria: tuple[Criterion, ...] = ()
     skipped: tuple[str, ...] = ()                # checks the problem turned off, and why
                                                  # that matters (said beside ``verified``)
+    hint: str = ""                               # what to change if a grid criterion
+                                                 # failed (:func:`grid_hint`)
 
     def to_dict(self) -> dict:
         return {"verified": self.verified, "figures": self.figures,
                 "tolerances": self.tolerances, "failures": self.failures,
-                "skipped": list(self.skipped),
+                "skipped": list(self.skipped), "hint": self.hint,
                 "criteria": [{"name": c.name, "value": c.value, "bound": c.bound,
                               "needs": "<=" if c.sense == "max" else ">",
                               "passed": c.passed} for c in self.criteria]}
@@ -156,7 +159,34 @@ def verify(nlp: GaitNLP, sol: NLPSolution, x_rest: np.ndarray,
     return Verification(verified=not failed, figures=figures,
                         tolerances={c.name: c.bound for c in criteria}, failures=failed,
                         orbit=res, settled=settled, kicked=kicked, criteria=tuple(criteria),
-                        skipped=skipped)
+                        skipped=skipped, hint=grid_hint(criteria, spec.transcription))
+
+
+# The criteria that compare the NLP's fixed grid with CVODES on a finer one: with the same
+# model on both sides, what they measure is the transcription's discretisation error (RK4's
+# step, a peak or a limit reached between the nodes), which a finer grid shrinks. The runs
+# from rest are not among them: they test the gait, not the grid.
+GRID_CRITERIA = frozenset({"max_node_deviation_scaled", "objective_rel_error",
+                           "speed_rel_error", "max_limit_violation_rel",
+                           "min_speed_shortfall_rel"})
+
+
+def grid_hint(criteria: list[Criterion], transcription) -> str:
+    """What to change when a grid criterion (:data:`GRID_CRITERIA`) failed: the shooting
+    grid, named with its size and a doubled one; "" when none failed. (min_peak_moment at 40
+    intervals: objective_rel_error 1.2 %, limit 0.5 %; at 80 verified.)"""
+    failed = [c.name for c in criteria if not c.passed and c.name in GRID_CRITERIA]
+    if not failed:
+        return ""
+    K, S = transcription.intervals, transcription.substeps
+    if 2 * K * S > MAX_NLP_STEPS:
+        more = f"the grid is near its limit of {MAX_NLP_STEPS:,} RK4 steps"
+    elif 2 * K <= MAX_INTERVALS:
+        more = f"more optimize.transcription.intervals (e.g. {2 * K}) or substeps shrink it"
+    else:
+        more = f"more optimize.transcription.substeps (e.g. {2 * S}) shrink it"
+    return (f"{', '.join(failed)} compare{'s' if len(failed) == 1 else ''} the NLP's grid ({K} intervals x {S} RK4 "
+            f"substeps) with CVODES on a finer one: a discretisation error; {more}")
 
 
 def gating_criteria(figures: dict[str, float], V, startup: str = "free") -> list[Criterion]:

@@ -210,7 +210,8 @@ def report_markdown(summary: dict, problem_name: str, race: bool = False) -> str
         tol = ver["tolerances"].get(key)
         lines.append(f"| {key} | {_fmt(value)} | {_fmt(tol) if tol is not None else ''} |")
     if ver["failures"]:
-        lines += ["", "Failed: " + "; ".join(ver["failures"])]
+        lines += ["", "Failed: " + "; ".join(ver["failures"])
+                  + (f" ({ver['hint']})" if ver.get("hint") else "")]
     if ver.get("skipped"):
         lines += ["", "**Not checked:** " + "; ".join(ver["skipped"]) + "."]
     pl = summary.get("plausibility")

@@ -9,7 +9,8 @@ from typing import Annotated, Any, Literal
 from pydantic import Discriminator, Field, Tag, model_validator
 
 from ..dotted import split
-from ..limits import MAX_NLP_STEPS, MAX_SAMPLES, MAX_SETTLE_CYCLES, MAX_STARTS
+from ..limits import (MAX_INTERVALS, MAX_NLP_STEPS, MAX_SAMPLES, MAX_SETTLE_CYCLES,
+                      MAX_STARTS)
 from .base import Frozen
 from .settle import FromRest
 
@@ -71,7 +72,7 @@ class Weighted(Frozen):
 
 class Transcription(Frozen):
     method: Literal["multiple_shooting"] = "multiple_shooting"
-    intervals: int = Field(40, ge=4, le=2000, description="shooting intervals K")
+    intervals: int = Field(40, ge=4, le=MAX_INTERVALS, description="shooting intervals K")
     substeps: int = Field(4, ge=1, le=100, description="RK4 steps per interval; the path "
                           "constraints are imposed at every substep start")
     cpg: Literal["closed_form", "integrated"] | None = Field(
