@@ -78,6 +78,12 @@ def test_fig6_verdicts_with_both_sign_readings():
     unbracketed = [case6(0.0, 5, 0.0, 0.0), case6(0.4, 5, 0.05, 7), case6(0.8, 5, 0.07, 7)]
     checks = fig6_checks(unbracketed)
     assert verdicts(checks)[0] is False and len(checks) == 4   # no unequal drive: no check
+    # alpha without effect (every pitch rate the same) or the pitch rate falling from the
+    # smallest alpha: the strongest is the first sampled, nothing grows (it read PASS)
+    flat = [case6(a, 5, -0.01, 7) for a in (0.0, 0.4, 0.8, 1.2)]
+    falling = [case6(0.0, 5, 0.09, 7), case6(0.4, 5, 0.07, 7), case6(0.8, 5, 0.05, 7)]
+    assert verdicts(fig6_checks(flat))[0] is False
+    assert verdicts(fig6_checks(falling))[0] is False
 
 
 def test_fig7_verdicts():
