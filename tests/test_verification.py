@@ -489,6 +489,17 @@ def test_a_periodic_optimum_not_run_from_rest_says_so_beside_verified(paper_orbi
     assert f"Verified: **True**." in report and f"**Not checked:** {NOT_FROM_REST}." in report
 
 
+def test_a_transient_optimum_says_its_limits_hold_over_the_horizon_only():
+    """A transient optimum is verified over its horizon; the CPG runs its gait on, and the
+    robot, still accelerating, exceeded its servo envelope after it (max_speed_from_rest run
+    on to 30 s: 1.007 of it; a reactive 3-link robot's fastest 3 s start: 1.057; both
+    'verified' with no word of it). It is now said beside verified, as a periodic orbit not
+    run from rest is."""
+    from gaitopt.optimize.verify import BEYOND_HORIZON, NOT_FROM_REST, not_checked
+    assert not_checked(False, 0) == not_checked(False, 10) == (BEYOND_HORIZON,)
+    assert not_checked(True, 0) == (NOT_FROM_REST,) and not_checked(True, 10) == ()
+
+
 def test_a_grid_criterion_that_fails_says_to_refine_the_grid():
     """min_peak_moment at 40 intervals was refused (objective_rel_error 1.2 %, bound 0.5 %)
     with no word that it is the grid's error: at 80 intervals it is verified (gaitopt

@@ -60,6 +60,20 @@ RECOMPUTED = {name: name for name in ("speed", "peak_moment", "rms_moment",
 NOT_FROM_REST = ("runs from rest (optimize.verification.settle_cycles is 0): the orbit is "
                  "checked, not that the robot reaches it from rest (heading, settled speed, "
                  "phase lock)")
+# (max_speed_from_rest.yaml's optimum run on to 30 s uses 1.007 of its servo envelope, a
+# reactive 3-link robot's fastest 3 s start 1.057: the robot keeps accelerating)
+BEYOND_HORIZON = ("the gait past the horizon (the CPG runs it on): the limits are checked "
+                  "over optimize.horizon only, and the robot, still accelerating, may exceed "
+                  "them after it")
+
+
+def not_checked(periodic: bool, settle_cycles: int) -> tuple[str, ...]:
+    """The checks a problem leaves out, each with what it leaves unknown (said beside
+    ``verified``): a periodic orbit not run from rest, and a transient gait past its horizon
+    (the claim is the horizon's; a gait kept on after it was verified as within limits)."""
+    if not periodic:
+        return (BEYOND_HORIZON,)
+    return (NOT_FROM_REST,) if settle_cycles == 0 else ()
 
 
 @dataclass(frozen=True)
@@ -155,7 +169,7 @@ def verify(nlp: GaitNLP, sol: NLPSolution, x_rest: np.ndarray,
         figures.update(more)
     criteria = gating_criteria(figures, V, spec.startup)
     failed = failures(criteria)
-    skipped = (NOT_FROM_REST,) if nlp.periodic and V.settle_cycles == 0 else ()
+    skipped = not_checked(nlp.periodic, V.settle_cycles)
     return Verification(verified=not failed, figures=figures,
                         tolerances={c.name: c.bound for c in criteria}, failures=failed,
                         orbit=res, settled=settled, kicked=kicked, criteria=tuple(criteria),
