@@ -122,6 +122,9 @@ def test_documented_run_check_is_the_bound_of_their_plot():
     assert documented_run_check(K16_FIGURE_15, 0.99 * bound).passed is True
     assert documented_run_check(K16_FIGURE_15, 1.01 * bound).passed is False
     assert "1.01 x the bound" in documented_run_check(K16_FIGURE_15, 1.01 * bound).value
+    # a model whose robot stands still or swims backwards at that gait is no agreement
+    assert documented_run_check(K16_FIGURE_15, 0.0).passed is False
+    assert documented_run_check(K16_FIGURE_15, -0.05).passed is False
 
 
 def test_k16_figure_15_gait_is_a_serpenoid_gait_of_the_case():

@@ -50,11 +50,13 @@ def kelasidi_checks(case: str, ours: float) -> list[Check]:
 def documented_run_check(run: DocumentedRun, ours: float) -> Check:
     """Ours at a gait their physical robot swam, against the bound on its speed."""
     gait = f"{run.alpha_deg:.0f}°, {run.omega_deg:.0f}°/s, {run.delta_deg:.0f}°"
+    # forward too: their robot swam the path at that gait, so a model that stands still or
+    # swims backwards there disagrees with it (below the bound alone, it read PASS)
     return Check(f"{run.waveform} at K16 Fig. 15's gait ({gait})",
-                 f"at most {run.speed_bound} m/s, the top of their plotted forward velocity "
-                 "(physical robot; a bound read from the figure)",
+                 f"forward and at most {run.speed_bound} m/s, the top of their plotted "
+                 "forward velocity (physical robot; a bound read from the figure)",
                  f"{ours:.4f} m/s ({ours / run.speed_bound:.2f} x the bound)",
-                 ours <= run.speed_bound)
+                 0 < ours <= run.speed_bound)
 
 
 def lighthill_checks(case: TowedWave, rows: Sequence[ConvergenceRow]) -> list[Check]:
