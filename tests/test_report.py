@@ -94,6 +94,8 @@ def test_fig7_verdicts():
     assert verdicts(fig7_checks(a, fwd, vert, res)) == [True, True, True]
     assert verdicts(fig7_checks(a, fwd, [0.0, 0.1, 0.09, 0.2], res))[0] is False
     assert verdicts(fig7_checks(a, [0.35, 0.36, 0.30, 0.26], vert, res))[1] is False
+    # one alpha: nothing grows or falls (the checks had no step to fail and read PASS)
+    assert verdicts(fig7_checks([0.3], [0.3], [0.1], [0.32]))[:2] == [False, False]
     assert verdicts(fig7_checks(a, fwd, vert, [0.35, 0.36, 0.34, 0.32]))[2] is False  # rises
     assert verdicts(fig7_checks(a, fwd, vert, [0.35, 0.30, 0.25, 0.22]))[2] is False  # steep
     # "never rises" tolerates 1e-4 relative noise
@@ -113,6 +115,8 @@ def test_fig8_verdicts():
     assert verdicts(fig8_checks(d, [0.0, 0.053, 0.05, 0.371], fish, nu))[1] is False
     assert verdicts(fig8_checks(d, [0.0, 0.053, 0.18, 0.371], fish, [0, 0.57, 1.2, 1.65]))[2] \
         is False
+    # one moving drive: "rises with d" has no step to check (it read PASS)
+    assert verdicts(fig8_checks([0.5, 5.0], [0.0, 0.371], [0.0, 0.35], [0.0, 1.65]))[1] is False
 
 
 # --------------------------------------------------------------------------- tiny run

@@ -81,8 +81,10 @@ def settle_cycle(per_cycle: Sequence[float], band: float = STEADY_BAND) -> int:
 
 
 def _strictly(values: Sequence[float], increasing: bool) -> bool:
+    """Strictly monotone; False for fewer than two values (no step to rise or fall: one
+    moving drive or one alpha read PASS for "rises with d" / "grows with alpha")."""
     d = np.diff(np.asarray(values, dtype=float))
-    return bool(np.all(d > 0) if increasing else np.all(d < 0))
+    return bool(d.size > 0 and (np.all(d > 0) if increasing else np.all(d < 0)))
 
 
 def _nonincreasing(values: Sequence[float], slack: float = MONOTONE_SLACK) -> bool:
