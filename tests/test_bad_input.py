@@ -228,6 +228,16 @@ CASES = [
          problem=both(set_("gait.angle_of_attack", 0.1),
                       set_("cpg.amplitude_scales", [0.25, 0.3, 0.35, 0.45])),
          robot=del_("fins")),
+    # the fins' gait and variables on a robot without fins were taken silently (the report
+    # then listed fin_phase 0 rad among the optimum's parameters)
+    Case("fin-phase-without-fins", (P, "gait.fin_phase", "no fins"),
+         problem=both(set_("gait.fin_phase", 0.5),
+                      set_("cpg.amplitude_scales", [0.25, 0.3, 0.35, 0.45])),
+         robot=del_("fins")),
+    Case("fin-variable-without-fins", (P, "optimize.variables.fin_phase", "no fins"),
+         command="optimize", problem=both(set_("optimize", _optimize()),
+                                          set_("cpg.amplitude_scales", [0.25, 0.3, 0.35, 0.45])),
+         robot=del_("fins")),
     Case("zero-frequency", (P, "gait.frequency", "greater than 0"),
          problem=set_("gait.frequency", 0)),
     # ---- unknown names (the message lists the valid ones)

@@ -197,6 +197,13 @@ def _check_gait(problem: ProblemSpec, robot: Robot, where: str) -> None:
                            f"the robot has {robot.n_joints} joints {robot.joint_names()}")
     if gait.angle_of_attack != 0 and robot.fins is None:
         raise ProblemError(f"{where}: gait.angle_of_attack: the robot has no fins")
+    if robot.fins is None and "fin_phase" in gait.model_fields_set:
+        raise ProblemError(f"{where}: gait.fin_phase: the robot has no fins")
+    variables = problem.optimize.variables if problem.optimize is not None else None
+    for name in ("fin_phase", "angle_of_attack"):    # (their defaults: no word of the fins)
+        if robot.fins is None and variables is not None and name in variables.model_fields_set:
+            raise ProblemError(f"{where}: optimize.variables.{name}: the robot has no fins "
+                               "(a bound on a variable of the fins)")
 
 
 def _check_mode(problem: ProblemSpec, robot: Robot, where: str, robot_path: Path) -> None:
