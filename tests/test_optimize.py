@@ -169,6 +169,9 @@ def test_unreachable_speed_fails_cleanly_with_exit_1(tmp_path, capsys):
     ({"objective": "max_sped"}, ["optimize.objective"]),
     ({"mean_pitch": 0.1}, ["exactly one"]),
     ({"level_window": True}, ["level_window is for transient problems"]),
+    # a transient problem took mean_pitch and ignored it (no row pins a transient's pitch)
+    ({"kind": "transient", "horizon": 3.0, "mean_pitch": 0.1},
+     ["mean_pitch is for periodic problems"]),
     ({"starts": [{"frequncy": 2.0}]}, ["optimize.starts.0", "gait.frequncy: unknown key"]),
     ({"starts": [{"frequency": -1.0}]}, ["optimize.starts.0", "gait.frequency"]),
     ({"starts": [2.0]}, ["optimize.starts.0"]),

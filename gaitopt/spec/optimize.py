@@ -306,6 +306,10 @@ class OptimizeSpec(Frozen):
         if self.kind == "transient":
             if self.horizon is None:
                 raise ValueError("a transient problem needs 'horizon' [s]")
+            if self.mean_pitch is not None:       # (was taken and ignored: no pitch pinned)
+                raise ValueError("mean_pitch is for periodic problems (a transient gait "
+                                 "starts from rest at pitch 0; level_window forbids a net "
+                                 "climb over its window)")
             window = self.final_window or self.horizon
             if window > self.horizon:
                 raise ValueError(f"final_window {window} s is longer than horizon "
