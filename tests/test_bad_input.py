@@ -238,6 +238,11 @@ CASES = [
          command="optimize", problem=both(set_("optimize", _optimize()),
                                           set_("cpg.amplitude_scales", [0.25, 0.3, 0.35, 0.45])),
          robot=del_("fins")),
+    # bounds below the relay floor (0.05 rad): IPOPT raised a traceback (LBX > UBX)
+    Case("amplitudes-below-the-relay-bound", (P, "optimize.variables.amplitudes.max",
+                                              "-0.5", "0.05 rad", "relay_rate"),
+         command="optimize", problem=set_("optimize", _optimize(
+             variables__amplitudes={"min": -1.0, "max": -0.5}))),
     Case("zero-frequency", (P, "gait.frequency", "greater than 0"),
          problem=set_("gait.frequency", 0)),
     # ---- unknown names (the message lists the valid ones)

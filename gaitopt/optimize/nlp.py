@@ -22,7 +22,7 @@ from . import backoff as backoffs
 from ..shooting import (BODY, N_BODY_STATES, build_interval, interval_grid, mean_pitch,
                         periodicity, start_position)
 from .derivatives import interval_derivatives, needs_compiling, nlp_derivatives, stage_requests
-from ..spec.optimize import OptimizeSpec, Weighted
+from ..spec.optimize import OptimizeSpec, Weighted, relay_amplitude
 from .transcription import joint_motion, model_parameters, theta_from_p, theta_layout
 
 LIMITED = ("tau", "dphi", "phi")                   # the path quantities the servo limits bound
@@ -451,8 +451,7 @@ class GaitNLP:
         joint with R ~ 0 stops relaying and the joints behind it never lock; R_j w >=
         relay_rate keeps every link's locking rate at least relay_rate."""
         w = float(self.model.layout.unpack(self.p_ref)["coupling_weight"][0])
-        rate = self.spec.relay_rate
-        return rate / w if rate > 0 and w > 0 else 0.0
+        return relay_amplitude(self.spec.relay_rate, w)
 
     def theta_from_p(self, p: np.ndarray) -> np.ndarray:
         return theta_from_p(self.model, p)

@@ -29,6 +29,13 @@ class Bounds(Frozen):
         return self
 
 
+def relay_amplitude(relay_rate: float, coupling_weight: float) -> float:
+    """The least amplitude R_j [rad] an optimisation gives every joint: relay_rate / w (the
+    phase coupling a joint sends scales with its amplitude: MODEL.md section 4); 0 without
+    a rate or a coupling."""
+    return relay_rate / coupling_weight if relay_rate > 0 and coupling_weight > 0 else 0.0
+
+
 def _b(lo: float, hi: float, fixed: bool = False) -> Bounds:
     return Bounds(min=lo, max=hi, fixed=fixed)
 
