@@ -500,6 +500,19 @@ def test_a_transient_optimum_says_its_limits_hold_over_the_horizon_only():
     assert not_checked(True, 0) == (NOT_FROM_REST,) and not_checked(True, 10) == ()
 
 
+
+def test_a_free_start_over_the_limits_is_said_beside_verified():
+    """startup: free reports the start's peaks without gating them: max_speed_reactive.yaml's
+    run from rest used 1.30 of its servo envelope (fish mode, a reactive robot: 1.19) and the
+    report read "Verified: True" with the figure in a row of the table only. Beyond the
+    constraint tolerance it is named among the checks not made; within_limits gates it."""
+    from gaitopt.optimize.verify import not_checked
+    said = not_checked(True, 10, "free", 0.303, 0.01)
+    assert len(said) == 1 and "exceeds them by 30.3%" in said[0] and "startup: free" in said[0]
+    assert not_checked(True, 10, "free", 0.005, 0.01) == ()        # within the tolerance
+    assert not_checked(True, 10, "within_limits", 0.303, 0.01) == ()   # gated instead
+
+
 def test_a_grid_criterion_that_fails_says_to_refine_the_grid():
     """min_peak_moment at 40 intervals was refused (objective_rel_error 1.2 %, bound 0.5 %)
     with no word that it is the grid's error: at 80 intervals it is verified (gaitopt

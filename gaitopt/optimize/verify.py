@@ -60,6 +60,9 @@ RECOMPUTED = {name: name for name in ("speed", "peak_moment", "rms_moment",
 NOT_FROM_REST = ("runs from rest (optimize.verification.settle_cycles is 0): the orbit is "
                  "checked, not that the robot reaches it from rest (heading, settled speed, "
                  "phase lock)")
+START_FREE = ("the start's limits (optimize.startup: free): the run from rest exceeds them "
+              "by {:.1%} before it settles on the orbit (startup: within_limits makes them a "
+              "condition of verified)")
 # (max_speed_from_rest.yaml's optimum run on to 30 s uses 1.007 of its servo envelope, a
 # reactive 3-link robot's fastest 3 s start 1.057: the robot keeps accelerating)
 BEYOND_HORIZON = ("the gait past the horizon (the CPG runs it on): the limits are checked "
@@ -67,13 +70,21 @@ BEYOND_HORIZON = ("the gait past the horizon (the CPG runs it on): the limits ar
                   "them after it")
 
 
-def not_checked(periodic: bool, settle_cycles: int) -> tuple[str, ...]:
+def not_checked(periodic: bool, settle_cycles: int, startup: str = "within_limits",
+                start_excess: float = 0.0, tolerance: float = math.inf) -> tuple[str, ...]:
     """The checks a problem leaves out, each with what it leaves unknown (said beside
-    ``verified``): a periodic orbit not run from rest, and a transient gait past its horizon
-    (the claim is the horizon's; a gait kept on after it was verified as within limits)."""
+    ``verified``): a periodic orbit not run from rest; a transient gait past its horizon
+    (the claim is the horizon's; a gait kept on after it was verified as within limits); and
+    a free start (``startup: free``) whose run from rest exceeds the limits by more than
+    ``tolerance`` (``start_excess``, relative): max_speed_reactive.yaml's start uses 1.30 of
+    its servo envelope, a reactive robot's in fish mode 1.19, beside "Verified: True" alone."""
     if not periodic:
         return (BEYOND_HORIZON,)
-    return (NOT_FROM_REST,) if settle_cycles == 0 else ()
+    if settle_cycles == 0:
+        return (NOT_FROM_REST,)
+    if startup == "free" and start_excess > tolerance:
+        return (START_FREE.format(start_excess),)
+    return ()
 
 
 @dataclass(frozen=True)
@@ -169,7 +180,8 @@ def verify(nlp: GaitNLP, sol: NLPSolution, x_rest: np.ndarray,
         figures.update(more)
     criteria = gating_criteria(figures, V, spec.startup)
     failed = failures(criteria)
-    skipped = not_checked(nlp.periodic, V.settle_cycles)
+    skipped = not_checked(nlp.periodic, V.settle_cycles, spec.startup,
+                          figures.get("start_limit_violation_rel", 0.0), V.constraint)
     return Verification(verified=not failed, figures=figures,
                         tolerances={c.name: c.bound for c in criteria}, failures=failed,
                         orbit=res, settled=settled, kicked=kicked, criteria=tuple(criteria),
