@@ -176,7 +176,8 @@ def report_markdown(summary: dict, problem_name: str, race: bool = False) -> str
              f"{summary['solver']['build_time_s']:.2f} s build).", "",
              f"Objective: `{summary['objective']['name']}`. " + (
                  "The own gait is the problem's `gait:` (the paper's only where the problem "
-                 "sets the paper's values), simulated from rest until steady (last 3 cycles); the optimum is its periodic orbit simulated by CVODES (the "
+                 "sets the paper's values), simulated from rest until steady (last 3 "
+                 "cycles); the optimum is its periodic orbit simulated by CVODES (the "
                  "verification run)." if summary["problem"]["optimize"].get("kind", "periodic")
                  == "periodic" else
                  "Both gaits start from rest; their figures are over the objective's final "
