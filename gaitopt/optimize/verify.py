@@ -211,8 +211,9 @@ def grid_hint(criteria: list[Criterion], transcription) -> str:
         more = f"more optimize.transcription.intervals (e.g. {2 * K}) or substeps shrink it"
     else:
         more = f"more optimize.transcription.substeps (e.g. {2 * S}) shrink it"
-    return (f"{', '.join(failed)} compare{'s' if len(failed) == 1 else ''} the NLP's grid ({K} intervals x {S} RK4 "
-            f"substeps) with CVODES on a finer one: a discretisation error; {more}")
+    verb = "compares" if len(failed) == 1 else "compare"
+    return (f"{', '.join(failed)} {verb} the NLP's grid ({K} intervals x {S} RK4 substeps) "
+            f"with CVODES on a finer one: a discretisation error; {more}")
 
 
 def gating_criteria(figures: dict[str, float], V, startup: str = "free") -> list[Criterion]:
