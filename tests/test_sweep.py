@@ -111,9 +111,14 @@ def test_drive_difference_sets_the_left_drive_from_the_right():
     ({"gait.drive.difference": ["-1"]}, "gait.drive.difference: expected a number"),
     ({"gait.drive.difference": [-6]},
      "gait.drive.left: Input should be greater than or equal to 0"),
+    # fish mode holds the fins edge-on: these axes ran and gave the same figures per value
+    ({"mode": ["fish"], "gait.angle_of_attack": [0.0, 0.3]},
+     "sweep.gait.angle_of_attack: has no effect in fish mode"),
+    ({"mode": ["fish"], "robot_overrides.fins.area": [0.003, 0.02]},
+     "sweep.robot_overrides.fins.area: has no effect in fish mode"),
 ], ids=["typo", "robot-typo", "bad-value-of-the-last-case", "bad-mode", "no-such-item",
         "not-a-list", "zip-lengths", "swept-twice", "self", "difference-and-left",
-        "difference-not-a-number", "difference-below-the-drive"])
+        "difference-not-a-number", "difference-below-the-drive", "fish-alpha", "fish-area"])
 def test_bad_grid_is_one_line_exit_2_before_any_case_runs(grid, expect, tmp_path, capsys,
                                                           monkeypatch):
     def never(*args, **kwargs):
@@ -126,6 +131,14 @@ def test_bad_grid_is_one_line_exit_2_before_any_case_runs(grid, expect, tmp_path
     line = error_line(capsys)
     assert str(path) in line and expect in line
     assert sorted(p.name for p in tmp_path.iterdir()) == [path.name]    # nothing written
+
+
+def test_an_axis_of_the_fins_is_kept_where_a_case_swims_in_dolphin_mode(tmp_path):
+    """The fins' angle of attack does something in dolphin mode: swept with the mode, the
+    sweep is valid (only a sweep wholly in fish mode is refused)."""
+    path = write_sweep(tmp_path, {"mode": ["dolphin", "fish"],
+                                  "gait.angle_of_attack": [0.0, 0.3]})
+    assert len(load_sweep(path).cases) == 4
 
 
 @pytest.mark.parametrize("grid", [{}, None, {"gait.angle_of_attack": []},

@@ -289,8 +289,30 @@ def sweep_from_dict(raw: dict[str, Any], where: str, base_dir: Path) -> Sweep:
         problem = problem_from_dict(case_raw, case_where, base_dir, robots)
         cases.append(Case(index, coords, tuple(settings), label, case_where, case_raw,
                           problem))
+    _check_effect(axes, cases, where)
     return Sweep(name, where, base_dir, base, axes, tuple(cases),
                  plain_copy(raw[SWEEP_KEY]))
+
+
+# What fish mode holds (MODEL.md section 5; gaitopt.model.parameters): the fins edge-on and
+# still, so their angle of attack is set to 0 and their area meets no flow.
+NO_EFFECT_IN_FISH_MODE = {"gait.angle_of_attack": "the fins are held: alpha is set to 0",
+                          "robot_overrides.fins.area": "the fins are edge-on: no area"}
+
+
+def _check_effect(axes: tuple[Axis, ...], cases: list[Case], where: str) -> None:
+    """Refuse an axis that changes nothing in any case: a sweep of the fins' angle of attack
+    or area in fish mode alone ran, and tabulated and plotted the same figures for every
+    value (gaitopt sweep, alpha 0 / 0.3 / 0.6 and area 0.003 / 0.02 m^2: 0.344226836 m/s
+    each) as if they were a curve."""
+    if not cases or any(case.problem.spec.mode != "fish" for case in cases):
+        return
+    for axis in axes:
+        if all(path in NO_EFFECT_IN_FISH_MODE for path in axis.paths):
+            why = "; ".join(NO_EFFECT_IN_FISH_MODE[path] for path in axis.paths)
+            raise ProblemError(f"{where}: {SWEEP_KEY}.{axis.paths[0]}: has no effect in fish "
+                               f"mode, the mode of every case ({why}): every case would be "
+                               "the same")
 
 
 def _sweep_name(name: Any, where: str) -> str:
