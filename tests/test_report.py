@@ -78,6 +78,12 @@ def test_fig6_verdicts_with_both_sign_readings():
     unbracketed = [case6(0.0, 5, 0.0, 0.0), case6(0.4, 5, 0.05, 7), case6(0.8, 5, 0.07, 7)]
     checks = fig6_checks(unbracketed)
     assert verdicts(checks)[0] is False and len(checks) == 4   # no unequal drive: no check
+    # alpha without effect (every pitch rate the same) or the pitch rate falling from the
+    # smallest alpha: the strongest is the first sampled, nothing grows (it read PASS)
+    flat = [case6(a, 5, -0.01, 7) for a in (0.0, 0.4, 0.8, 1.2)]
+    falling = [case6(0.0, 5, 0.09, 7), case6(0.4, 5, 0.07, 7), case6(0.8, 5, 0.05, 7)]
+    assert verdicts(fig6_checks(flat))[0] is False
+    assert verdicts(fig6_checks(falling))[0] is False
 
 
 def test_fig7_verdicts():
@@ -88,6 +94,8 @@ def test_fig7_verdicts():
     assert verdicts(fig7_checks(a, fwd, vert, res)) == [True, True, True]
     assert verdicts(fig7_checks(a, fwd, [0.0, 0.1, 0.09, 0.2], res))[0] is False
     assert verdicts(fig7_checks(a, [0.35, 0.36, 0.30, 0.26], vert, res))[1] is False
+    # one alpha: nothing grows or falls (the checks had no step to fail and read PASS)
+    assert verdicts(fig7_checks([0.3], [0.3], [0.1], [0.32]))[:2] == [False, False]
     assert verdicts(fig7_checks(a, fwd, vert, [0.35, 0.36, 0.34, 0.32]))[2] is False  # rises
     assert verdicts(fig7_checks(a, fwd, vert, [0.35, 0.30, 0.25, 0.22]))[2] is False  # steep
     # "never rises" tolerates 1e-4 relative noise
@@ -107,6 +115,8 @@ def test_fig8_verdicts():
     assert verdicts(fig8_checks(d, [0.0, 0.053, 0.05, 0.371], fish, nu))[1] is False
     assert verdicts(fig8_checks(d, [0.0, 0.053, 0.18, 0.371], fish, [0, 0.57, 1.2, 1.65]))[2] \
         is False
+    # one moving drive: "rises with d" has no step to check (it read PASS)
+    assert verdicts(fig8_checks([0.5, 5.0], [0.0, 0.371], [0.0, 0.35], [0.0, 1.65]))[1] is False
 
 
 # --------------------------------------------------------------------------- tiny run
@@ -197,3 +207,16 @@ def test_an_optimum_report_names_an_empty_parameter_group():
     summary["parameters"]["phase_lags"] = []
     text = report_markdown(summary, "one_link")
     assert "| phase_lags | none for this robot | rad |" in text
+
+
+def test_an_optimum_report_names_the_problem_s_gait_not_the_paper_s():
+    """The gait an optimum is compared with is the problem's own ``gait:`` (on the problem's
+    robot): the report called it "the paper's gait" whatever gait or robot the problem set.
+    The label says what it is; summary.json's key (``paper_gait``, read by Result.load) stays."""
+    from gaitopt.report.optimization import report_markdown
+    root = Path(__file__).resolve().parents[1]
+    summary = json.loads((root / "results" / "max_speed" / "summary.json").read_text())
+    assert "paper_gait" in summary["comparison"]
+    text = report_markdown(summary, "another_robot")
+    assert "paper gait" not in text.lower() and "paper's gait" not in text
+    assert "| quantity | own gait | optimised | unit |" in text

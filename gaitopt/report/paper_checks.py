@@ -81,8 +81,10 @@ def settle_cycle(per_cycle: Sequence[float], band: float = STEADY_BAND) -> int:
 
 
 def _strictly(values: Sequence[float], increasing: bool) -> bool:
+    """Strictly monotone; False for fewer than two values (no step to rise or fall: one
+    moving drive or one alpha read PASS for "rises with d" / "grows with alpha")."""
     d = np.diff(np.asarray(values, dtype=float))
-    return bool(np.all(d > 0) if increasing else np.all(d < 0))
+    return bool(d.size > 0 and (np.all(d > 0) if increasing else np.all(d < 0)))
 
 
 def _nonincreasing(values: Sequence[float], slack: float = MONOTONE_SLACK) -> bool:
@@ -129,7 +131,10 @@ def fig6_checks(cases: Sequence[dict[str, float]]) -> list[Check]:
     top = int(np.argmax(rates))
     largest = sym[top]
     rising = _strictly(rates[: top + 1], increasing=True)
-    bracketed = top < len(sym) - 1
+    # inside at both ends: a strongest alpha that is the smallest sampled is no growth at all
+    # (rates[:1] has no step to fail), and an alpha without effect, every rate equal, had
+    # its argmax there and passed "grows with alpha"
+    bracketed = 0 < top < len(sym) - 1
     out = [
         Check("Fig. 6", "the pitch rate grows with α up to the strongest α, which lies inside "
                         "the sampled range (beyond it the fins brake more than they lift)",

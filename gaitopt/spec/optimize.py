@@ -9,7 +9,8 @@ from typing import Annotated, Any, Literal
 from pydantic import Discriminator, Field, Tag, model_validator
 
 from ..dotted import split
-from ..limits import MAX_NLP_STEPS, MAX_SAMPLES, MAX_SETTLE_CYCLES, MAX_STARTS
+from ..limits import (MAX_INTERVALS, MAX_NLP_STEPS, MAX_SAMPLES, MAX_SETTLE_CYCLES,
+                      MAX_STARTS)
 from .base import Frozen
 from .settle import FromRest
 
@@ -26,6 +27,13 @@ class Bounds(Frozen):
         if self.min is not None and self.max is not None and self.min > self.max:
             raise ValueError(f"min {self.min} is greater than max {self.max}")
         return self
+
+
+def relay_amplitude(relay_rate: float, coupling_weight: float) -> float:
+    """The least amplitude R_j [rad] an optimisation gives every joint: relay_rate / w (the
+    phase coupling a joint sends scales with its amplitude: MODEL.md section 4); 0 without
+    a rate or a coupling."""
+    return relay_rate / coupling_weight if relay_rate > 0 and coupling_weight > 0 else 0.0
 
 
 def _b(lo: float, hi: float, fixed: bool = False) -> Bounds:
@@ -71,7 +79,7 @@ class Weighted(Frozen):
 
 class Transcription(Frozen):
     method: Literal["multiple_shooting"] = "multiple_shooting"
-    intervals: int = Field(40, ge=4, le=2000, description="shooting intervals K")
+    intervals: int = Field(40, ge=4, le=MAX_INTERVALS, description="shooting intervals K")
     substeps: int = Field(4, ge=1, le=100, description="RK4 steps per interval; the path "
                           "constraints are imposed at every substep start")
     cpg: Literal["closed_form", "integrated"] | None = Field(
@@ -305,6 +313,10 @@ class OptimizeSpec(Frozen):
         if self.kind == "transient":
             if self.horizon is None:
                 raise ValueError("a transient problem needs 'horizon' [s]")
+            if self.mean_pitch is not None:       # (was taken and ignored: no pitch pinned)
+                raise ValueError("mean_pitch is for periodic problems (a transient gait "
+                                 "starts from rest at pitch 0; level_window forbids a net "
+                                 "climb over its window)")
             window = self.final_window or self.horizon
             if window > self.horizon:
                 raise ValueError(f"final_window {window} s is longer than horizon "
