@@ -173,6 +173,7 @@ def optimize_job(problem_file: str, out: str | None = None,
     (the status and diagnostics are written all the same); ``race``: with ``race.gif``
     (``--no-animation``: without)."""
     from .optimize.heading import notice as tail_notice
+    from .optimize.verify import failure_text
 
     problem = spec.read(problem_file)     # a missing optimize: section fails in run()
     if spec.is_study(problem.spec.optimize):         # sampled starts, a Pareto front
@@ -219,8 +220,7 @@ def optimize_job(problem_file: str, out: str | None = None,
     if not result.verification.verified:
         return Outcome.of(True, *notices, ("out", line), (
             "error", f"{problem_file}: solved but NOT verified by simulation: "
-                     + "; ".join(result.verification.failures)
-                     + (f" ({result.verification.hint})" if result.verification.hint else "")))
+                     + failure_text(result.verification.failures, result.verification.hint)))
     return Outcome.of(False, *notices, ("out", line))
 
 

@@ -197,6 +197,12 @@ GRID_CRITERIA = frozenset({"max_node_deviation_scaled", "objective_rel_error",
                            "min_speed_shortfall_rel"})
 
 
+def failure_text(failures: list[str], hint: str = "") -> str:
+    """The failed checks as one line (the CLI's error line and report.md say the same), with
+    :func:`grid_hint`'s advice after them when there is one."""
+    return "; ".join(failures) + (f" ({hint})" if hint else "")
+
+
 def grid_hint(criteria: list[Criterion], transcription) -> str:
     """What to change when a grid criterion (:data:`GRID_CRITERIA`) failed: the shooting
     grid, named with its size and a doubled one; "" when none failed. (min_peak_moment at 40

@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .canvas import new_figure
+from .figures import save_figure
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -57,10 +58,4 @@ def calibration_figure(result: "CalibrationResult") -> Figure:
 
 
 def write_calibration_figure(result: "CalibrationResult", out_dir: str | Path) -> Path:
-    path = Path(out_dir) / "calibration.png"
-    fig = calibration_figure(result)
-    try:
-        fig.savefig(path, dpi=DPI)
-    finally:
-        fig.clear()
-    return path
+    return save_figure(calibration_figure(result), Path(out_dir) / "calibration.png", DPI)

@@ -171,7 +171,8 @@ def save_figure(fig: Figure, path: Path, dpi: int = DPI) -> Path:
     Drawn once: the figure is rendered on an Agg canvas at ``dpi`` (its layout engine, if
     any, runs in that draw) and the canvas's pixels written with
     :func:`matplotlib.image.imsave`, as ``savefig`` writes them. ``savefig`` of a figure with
-    a layout engine (``layout="constrained"``, every figure here) draws it twice, once
+    a layout engine (``layout="constrained"``, most figures here; the calibration's and the
+    Pareto front's call ``tight_layout`` once, as they are built) draws it twice, once
     without rendering to run the layout and once to render: 0.08 s of CPU a figure of
     about 0.5 (docs/measurements.md, "A small job's own cost"); the file is byte-identical.
     The frame is the figure's own: a matplotlibrc's ``savefig.*`` settings (a tight

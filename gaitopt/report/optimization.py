@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .canvas import new_figure
+from ..optimize.verify import failure_text
 from .figures import axis_label, save_figure
 
 if TYPE_CHECKING:
@@ -211,8 +212,7 @@ def report_markdown(summary: dict, problem_name: str, race: bool = False) -> str
         tol = ver["tolerances"].get(key)
         lines.append(f"| {key} | {_fmt(value)} | {_fmt(tol) if tol is not None else ''} |")
     if ver["failures"]:
-        lines += ["", "Failed: " + "; ".join(ver["failures"])
-                  + (f" ({ver['hint']})" if ver.get("hint") else "")]
+        lines += ["", "Failed: " + failure_text(ver["failures"], ver.get("hint", ""))]
     if ver.get("skipped"):
         lines += ["", "**Not checked:** " + "; ".join(ver["skipped"]) + "."]
     pl = summary.get("plausibility")

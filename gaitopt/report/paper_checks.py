@@ -131,10 +131,9 @@ def fig6_checks(cases: Sequence[dict[str, float]]) -> list[Check]:
     top = int(np.argmax(rates))
     largest = sym[top]
     rising = _strictly(rates[: top + 1], increasing=True)
-    # inside at both ends: a strongest alpha that is the smallest sampled is no growth at all
-    # (rates[:1] has no step to fail), and an alpha without effect, every rate equal, had
-    # its argmax there and passed "grows with alpha"
-    bracketed = 0 < top < len(sym) - 1
+    # inside at the top end (at the bottom end rates[:1] is no rise: _strictly); an alpha
+    # without effect, every rate equal, has its argmax at the smallest alpha
+    bracketed = top < len(sym) - 1
     out = [
         Check("Fig. 6", "the pitch rate grows with α up to the strongest α, which lies inside "
                         "the sampled range (beyond it the fins brake more than they lift)",
