@@ -23,23 +23,11 @@ from gaitopt.cli import main
 from gaitopt.output import MANIFEST
 from gaitopt.serialize import dumps
 
-from .conftest import PROBLEMS, ROOT, error_line
+from .conftest import PROBLEMS, ROOT, error_line, short_problem
 
 # trajectory.csv and sweep.csv hold 9 significant digits (fmt %.9g): a value read back
 # differs from the one in memory by at most half a unit in the 9th digit
 CSV_RTOL = 5e-9
-
-
-def short_file(folder: Path, name: str = "short", **top) -> Path:
-    """The Fig. 5 problem shortened to 1 s, written into ``folder`` (absolute robot path)."""
-    raw = yaml.safe_load((PROBLEMS / "paper_fig5.yaml").read_text())
-    raw["robot"] = str(PROBLEMS / raw["robot"])
-    raw["simulation"].update(duration=1.0, average_cycles=1)
-    raw.update(name=name, **top)
-    folder.mkdir(parents=True, exist_ok=True)
-    path = folder / f"{name}.yaml"
-    path.write_text(yaml.safe_dump(raw))
-    return path
 
 
 # --------------------------------------------------------------------------- serialiser
@@ -175,7 +163,7 @@ def test_load_returns_what_the_sections_make():
 
 # --------------------------------------------------------------------------- results
 def test_simulation_result_saves_as_the_cli_does_and_loads_back(tmp_path):
-    problem = gaitopt.load(short_file(tmp_path))
+    problem = gaitopt.load(short_problem(tmp_path, "short.yaml", name="short"))
     run = gaitopt.simulate(problem)
     assert run.units["t"] == "s" and run.units["F_X"] == "N" and run.units["M_Theta"] == "N*m"
     assert run.arrays["t"].shape == run.arrays["X"].shape == (run.arrays["t"].size,)
@@ -196,7 +184,7 @@ def test_simulation_result_saves_as_the_cli_does_and_loads_back(tmp_path):
 
 
 def test_save_refuses_what_the_cli_refuses(tmp_path):
-    run = gaitopt.simulate(gaitopt.load(short_file(tmp_path)))
+    run = gaitopt.simulate(gaitopt.load(short_problem(tmp_path, "short.yaml", name="short")))
     mine = tmp_path / "mine"
     mine.mkdir()
     (mine / "notes.txt").write_text("keep me")
@@ -206,7 +194,8 @@ def test_save_refuses_what_the_cli_refuses(tmp_path):
 
 
 def test_sweep_result_loads_back(tmp_path):
-    path = short_file(tmp_path, "grid", sweep={"gait.angle_of_attack": [0.0, 0.2]})
+    path = short_problem(tmp_path, "grid.yaml", name="grid",
+                         sweep={"gait.angle_of_attack": [0.0, 0.2]})
     grid = gaitopt.load(path)
     table = gaitopt.sweep(grid, jobs=1)
     assert table.units["forward_speed"] == "m/s"
@@ -224,7 +213,8 @@ def test_sweep_takes_jobs_as_the_command_line_does(tmp_path):
     """jobs: None (the CPUs) or a whole number >= 1, as ``--jobs``; checked before any case
     runs. Before, 0 was taken as the default, 2.5 ran, and "2" raised a TypeError from a
     comparison inside."""
-    grid = gaitopt.load(short_file(tmp_path, "grid", sweep={"gait.angle_of_attack": [0.0]}))
+    grid = gaitopt.load(short_problem(tmp_path, "grid.yaml", name="grid",
+                                      sweep={"gait.angle_of_attack": [0.0]}))
     for bad, kind in ((0, ValueError), (-1, ValueError), (2.5, TypeError), ("2", TypeError),
                       (True, TypeError)):
         with pytest.raises(kind, match="jobs must be"):
@@ -261,7 +251,7 @@ def test_result_load_refuses_a_file_cut_short(tmp_path):
     as a shorter result: before, half of trajectory.csv loaded as half the run with no
     word. The manifest's recorded sizes catch a cut at any byte, also at a line's end; a
     folder written before sizes were recorded still refuses a row cut mid-line."""
-    run = gaitopt.simulate(gaitopt.load(short_file(tmp_path)))
+    run = gaitopt.simulate(gaitopt.load(short_problem(tmp_path, "short.yaml", name="short")))
     run.save(tmp_path / "whole")
     assert gaitopt.Result.load(tmp_path / "whole").arrays["t"].size == run.arrays["t"].size
     table = (tmp_path / "whole" / "trajectory.csv").read_text()
