@@ -42,15 +42,19 @@ if __name__ != "__mp_main__":
 
 
 def _timed(function, argument):
-    c0 = time.process_time()
+    began, c0 = time.time(), time.process_time()
     record = function(argument)
     c1 = time.process_time()
-    return {**record, "cpu_time": c1 - c0, "worker_cpu": c1}
+    return {**record, "cpu_time": c1 - c0, "worker_cpu": c1, "began": began,
+            "ended": time.time()}
 
 
 def cpu_timed(function):
     """``function`` with the CPU time its call took in the worker added to its record, and
-    the worker process's CPU time so far (its start and its Dask chores included). A
+    the worker process's CPU time so far (its start and its Dask chores included), and when
+    the call began and ended by the worker's clock (``time.time``: with a case queued on a
+    worker ahead of its start, the time between the worker's cases is no longer the time
+    between this process's receipts of them less their length). A
     partial of a module-level function: the process pool pickles tasks by reference (a
     nested function failed there, "attribute lookup ... on __main__ failed")."""
     return functools.partial(_timed, function)
@@ -165,6 +169,7 @@ def multistart_timeline(problem, jobs: int) -> Run:
         if done == total - 1:
             client.append(own_cpu() - c0)
 
+    t0_clock = time.time()
     outcome = run_multistart(problem, Backend("dask", jobs), on_record=on_record)
     forkserver_ended()
     records = {**outcome.records, "own_gait": outcome.own}
@@ -175,13 +180,13 @@ def multistart_timeline(problem, jobs: int) -> Run:
           f"process until one start was left {client[0] if client else math.nan:.2f} s (in "
           f"all {own_cpu() - c0:.2f} s), the forkserver and workers "
           f"{children_cpu() - k0:.2f} s")
-    show(records, arrivals)
+    show(records, arrivals, t0_clock)
     return timeline_of(jobs, outcome.wall_times["starts"], records, arrivals)
 
 
 def sweep_timeline(sweep, backend) -> None:
     """The Fig. 8 sweep's cases on ``backend``, timed as bench_sweep.py times them."""
-    t0 = time.perf_counter()
+    t0, t0_clock = time.perf_counter(), time.time()
     arrivals: dict[str, float] = {}
 
     def on_record(case_id, record, done, total):
@@ -195,11 +200,13 @@ def sweep_timeline(sweep, backend) -> None:
         t_last = time.perf_counter() - t0
     print(f"{backend.describe()}, load average {os.getloadavg()[0]:.2f}: last case in at "
           f"{t_last:.2f} s, closed at {time.perf_counter() - t0:.2f} s")
-    show(records, arrivals)
+    show(records, arrivals, t0_clock)
 
 
-def show(records, arrivals) -> None:
-    """Per worker: its cases' start and end, its busy time and the idle gaps."""
+def show(records, arrivals, t0_clock: float) -> None:
+    """Per worker: its cases' start and end, its busy time and the idle gaps (as this
+    process received the records), and the worker's own idle time between its cases (by
+    its clock: ``began``, ``ended``; ``t0_clock`` the run's start by the same clock)."""
     workers = sorted({r["worker"] for r in records.values()})
     for w in workers:
         mine = sorted((arrivals[k] - r["wall_time"], arrivals[k], k, r.get("iterations"),
@@ -209,9 +216,14 @@ def show(records, arrivals) -> None:
         gaps = sum(b[0] - a[1] for a, b in zip(mine, mine[1:]))
         total = max((r.get("worker_cpu", math.nan) for r in records.values()
                      if r["worker"] == w), default=math.nan)
+        clock = sorted((r["began"], r["ended"]) for r in records.values()
+                       if r["worker"] == w and "began" in r)
+        idle = sum(b[0] - a[1] for a, b in zip(clock, clock[1:])) if clock else math.nan
+        first = clock[0][0] - t0_clock if clock else math.nan
         print(f"  worker {w}: {len(mine)} cases, busy {busy:.2f} s, first case starts at "
               f"{mine[0][0]:.2f} s, last ends at {mine[-1][1]:.2f} s, idle between cases "
-              f"{gaps:.2f} s; its CPU time {total:.2f} s by its last case's end")
+              f"{gaps:.2f} s (by the worker's clock: first case at {first:.2f} s, idle "
+              f"{idle:.2f} s); its CPU time {total:.2f} s by its last case's end")
         for start, end, k, its, cpu in mine:
             print(f"    {k:10s} {start:6.2f} -> {end:6.2f} ({end - start:5.2f} s, CPU "
                   f"{cpu:5.2f} s, {its} iterations)")

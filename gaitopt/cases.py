@@ -7,6 +7,14 @@ clustering, tables), so that a worker imports only what a case runs: importing
 worker process measured on this machine (CPU time of a fresh interpreter importing
 ``gaitopt.optimize.driver`` and ``gaitopt.sweep``, what this module imports: ~0.8 s;
 ``gaitopt.studies``: 2.2 s), which a Dask worker used to pay before its first case.
+
+A Dask LocalCluster's forkserver imports this module once for all its workers
+(:data:`gaitopt.parallel.FORKSERVER_PRELOAD`), on the longest chain of the cluster's start.
+So it imports what a simulation case runs (the sweep, the model, the simulator, which
+:func:`gaitopt.sweep.run_case` would import on its first call), and the optimisation's
+modules only in :func:`optimize_case` and :func:`warm_start_of`, the first time a process
+optimises: 0.09 s of the server's ~1.1 s of CPU (``/usr/bin/time python -c "import
+distributed, gaitopt.cases"`` with and without them, 4 runs each, load average 6).
 """
 
 from __future__ import annotations
@@ -16,18 +24,19 @@ import os
 import socket
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from . import simulate  # noqa: F401  (what run_case runs, preloaded with this module:
+from .model import dynamics  # noqa: F401  the module docstring)
 from .metrics import Samples, evaluate
-from .optimize.driver import run as optimize_run
-from .optimize.nlp import Multipliers
-from .optimize.warm_start import SavedSolution, WarmStart
 from .parallel import Record
 from .spec import problem_from_dict
-from .shooting import N_BODY_STATES
 from .sweep import CASE_STEADY, CASE_WHOLE, ROBOTS, run_case
+
+if TYPE_CHECKING:
+    from .optimize.warm_start import WarmStart
 
 
 def optimize_case(argument: dict[str, Any]) -> Record:
@@ -56,6 +65,9 @@ def optimize_case(argument: dict[str, Any]) -> Record:
         ``solution``: ``w``, ``lam_g``, ``lam_x`` (lists) and the NLP's ``shape``
         (:func:`gaitopt.optimize.warm_start.nlp_shape`).
     """
+    from .optimize.driver import run as optimize_run   # (not preloaded: module docstring)
+    from .shooting import N_BODY_STATES
+
     start = time.perf_counter()
     problem = problem_from_dict(argument["raw"], argument["where"], Path(argument["base_dir"]),
                                 ROBOTS)
@@ -107,6 +119,9 @@ def warm_start_of(record: Record, source: str) -> WarmStart:
     and multipliers if the record keeps them) as the first start of another solve of the same
     problem shape (:func:`gaitopt.optimize.driver.run`'s ``guess``; the multipliers are used
     if that NLP has the same shape)."""
+    from .optimize.nlp import Multipliers                # (not preloaded: module docstring)
+    from .optimize.warm_start import SavedSolution, WarmStart
+
     theta = {name: np.atleast_1d(np.asarray(v, dtype=float))
              for name, v in record["parameters"].items()}
     kept = record.get("solution")

@@ -84,16 +84,24 @@ UNSET_IN_WORKERS = ("MALLOC_TRIM_THRESHOLD_",)
 # few hundred MB). Measured with 2 workers running cases that sleep
 # (benchmarks/profile_dask_start.py): this process and the workers together used 10 % of a
 # core with Dask's defaults, 4 % with these.
-# One case at a time per worker, the next sent as it finishes (worker-saturation 1.0: the
-# pool's rule; Dask's default 1.1 gives a single-threaded worker a second case to hold,
-# which work stealing must then move to an idle worker, so stealing is off).
+# Each worker holds its next case while one runs (worker-saturation 2.0: ceil(2.0 x 1
+# thread) = 2 cases sent to a worker; the rest wait at the scheduler, in the order given),
+# so it starts the next as the last finishes, not one round trip through the scheduler
+# later (task-finished, then the next compute-task: at 1.0, a worker's idle time between
+# its 10 cases of the Fig. 8 sweep was 0.16-0.33 s at a load average of 8, against
+# 0.09-0.18 s at 2.0 and 0.05-0.07 s on the pool, whose queue holds jobs + 1 calls too).
+# Work stealing is off: a held case stays on its worker (no estimate moves it, no
+# steal handshake). The cost is at the end: the last case may wait behind a running one
+# while the other worker is idle, at most one case, and the shortest when the cases are
+# given longest first (a Monte Carlo of 17 cases of similar length on 2 workers: +0.3-0.5 %
+# against sending each case as a worker frees, before that rule's round trips are counted).
 # (A worker of an existing cluster, --scheduler, runs as its owner set it up.)
 LOCAL_CLUSTER_CONFIG = {"distributed.worker.profile.enabled": False,
                         START_METHOD: "forkserver",
                         "distributed.admin.tick.interval": "1s",
                         "distributed.admin.system-monitor.interval": "5s",
                         "distributed.worker.memory.monitor-interval": "1s",
-                        "distributed.scheduler.worker-saturation": 1.0,
+                        "distributed.scheduler.worker-saturation": 2.0,
                         "distributed.scheduler.work-stealing": False}
 # How the nannies start their worker processes: forked from one server process (the
 # standard library's forkserver) that imports FORKSERVER_PRELOAD once, not spawned (a fresh
