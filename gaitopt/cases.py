@@ -5,7 +5,7 @@ this small module, apart from the studies' planning (:mod:`gaitopt.studies`: sam
 clustering, tables), so that a worker imports only what a case runs: importing
 :mod:`gaitopt.studies` also imports ``scipy.stats`` for its samplers, 1.5 s of CPU per fresh
 worker process measured on this machine (CPU time of a fresh interpreter importing
-``gaitopt.optimize.driver`` and ``gaitopt.sweep``, what this module imports: ~0.8 s;
+``gaitopt.optimize.driver`` and ``gaitopt.sweep``, what this module imported then: ~0.8 s;
 ``gaitopt.studies``: 2.2 s), which a Dask worker used to pay before its first case.
 
 A Dask LocalCluster's forkserver imports this module once for all its workers

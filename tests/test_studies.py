@@ -218,6 +218,44 @@ def test_local_cluster_workers_preload_and_keep_glibcs_malloc_defaults():
     assert again["again"]["worker"] == pid
 
 
+def _holds_next(argument: dict) -> dict:
+    """A case that waits (at most ``wait`` s) until its Dask worker holds another case ready
+    to run, and says whether it did."""
+    from distributed import get_worker       # (in the worker: distributed is running there)
+
+    state = get_worker().state
+    end = time.monotonic() + argument["wait"]
+    while not state.ready and time.monotonic() < end:
+        time.sleep(0.01)
+    return {"status": "ok", "held": bool(state.ready), "worker": os.getpid()}
+
+
+def test_a_local_cluster_worker_holds_its_next_case_while_one_runs():
+    """gaitopt's LocalCluster sends each worker its next case while one runs
+    (worker-saturation 2.0), so that a worker starts it as the last ends, not a round trip
+    through the scheduler later (gaitopt.parallel). Every case but each worker's last sees
+    one held; at Dask's 1.0 only the first case of each worker would (the first four cases
+    go to the workers before any is queued), the others waiting here in vain."""
+    tasks = [Task(f"c{i:02d}", _holds_next, {"wait": 5.0}) for i in range(12)]
+    records = run_tasks(tasks, Backend("dask", 2))
+    assert len({r["worker"] for r in records.values()}) == 2
+    assert sum(r["held"] for r in records.values()) >= len(tasks) - 2
+
+
+def test_the_forkservers_preload_holds_the_simulation_not_the_optimisation():
+    """gaitopt.cases, which the forkserver imports for every Dask worker, imports what a
+    simulation case runs and leaves the optimisation's modules to the first optimize_case
+    (0.09 s of CPU off the cluster's start: gaitopt.cases)."""
+    code = ("import sys, gaitopt.cases; print(sorted(m for m in sys.modules if "
+            "m.startswith('gaitopt.optimize')), 'gaitopt.simulate' in sys.modules, "
+            "'gaitopt.model.dynamics' in sys.modules)")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120, env={**os.environ, "PYTHONPATH": os.pathsep.join(
+                              [str(ROOT), os.environ.get("PYTHONPATH", "")])})
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["[]", "True", "True"]
+
+
 HELD_PORT = r"""
 import sys
 from gaitopt.cases import per_distance
