@@ -89,7 +89,8 @@ UNSET_IN_WORKERS = ("MALLOC_TRIM_THRESHOLD_",)
 # so it starts the next as the last finishes, not one round trip through the scheduler
 # later (task-finished, then the next compute-task: at 1.0, a worker's idle time between
 # its 10 cases of the Fig. 8 sweep was 0.16-0.33 s at a load average of 8, against
-# 0.09-0.18 s at 2.0 and 0.05-0.07 s on the pool, whose queue holds jobs + 1 calls too).
+# 0.09-0.18 s at 2.0 and 0.05-0.07 s on the pool, whose queue holds jobs + 1 calls too;
+# between cases that sleep, benchmarks/profile_case_gaps.py: 4.5-5.8 ms, 1.2-3.8 ms, 0.3 ms).
 # Work stealing is off: a held case stays on its worker (no estimate moves it, no
 # steal handshake). The cost is at the end: the last case may wait behind a running one
 # while the other worker is idle, at most one case, and the shortest when the cases are
