@@ -542,15 +542,17 @@ def _table(folder: Path) -> list[dict[str, str]]:
 
 
 @pytest.mark.slow
-def test_optimisation_sweep_interrupted_and_resumed(tmp_path):
+def test_optimisation_sweep_interrupted_and_resumed(tmp_path, monkeypatch):
     """6 optimisations (3 along the warm-started first axis x 2): SIGINT once 2 cases are
     stored, then --resume: the table equals an uninterrupted run's, and the resumed run
     computed exactly the cases that were not stored (counted by the run token each record
     carries).
 
     Every run is one process running its cases one after another (``--jobs 1``): the
-    uninterrupted one this test's, the interrupted and the resumed one ``gaitopt``
-    processes (the signal's boundary). What this test adds is the whole table through the
+    interrupted one a ``gaitopt`` process (the signal's boundary), the uninterrupted and the
+    resumed one this test's (a resume reads only the store on disk, which a process of its
+    own would read the same way; in this process it spares one start of the CLI, its
+    imports and its figure's matplotlib). What this test adds is the whole table through the
     CLI; the pool's side (2 workers, cases in flight at the interrupt, records computed in
     workers equal to this process's to the last bit) is the 200-case test's below. A case
     is the same computation whichever process runs it (the module docstring), so the tables
@@ -577,9 +579,10 @@ def test_optimisation_sweep_interrupted_and_resumed(tmp_path):
         partial_path(out).name]
     stored = len(list(cases.glob("*.json")))
     assert 2 <= stored < 6
-    subprocess.run([sys.executable, "-m", "gaitopt.cli", "sweep", str(path), "--quiet",
-                    "--jobs", "1", "--out", str(out), "--resume"],
-                   env={**env, "GAITOPT_RUN_TOKEN": "second"}, check=True, cwd=tmp_path)
+    monkeypatch.setattr(studies, "RUN_TOKEN", "second")      # ($GAITOPT_RUN_TOKEN, read
+    monkeypatch.chdir(tmp_path)                                # at import)
+    assert main(["sweep", str(path), "--quiet", "--jobs", "1", "--out", str(out),
+                 "--resume"]) == 0
     assert not partial_path(out).exists()
     runs = [json.loads(p.read_text())["run"] for p in sorted((out / "cases").glob("*.json"))]
     assert runs.count("first") == stored and runs.count("second") == 6 - stored
@@ -636,7 +639,8 @@ COMPUTED = ("status", "objective", "return_status", "parameters", "metrics",
 
 @pytest.mark.slow
 @pytest.mark.xdist_group("two_processes")    # never beside tests/test_interrupt.py (-n auto)
-def test_a_200_case_optimisation_sweep_interrupted_half_way_and_resumed(tmp_path):
+def test_a_200_case_optimisation_sweep_interrupted_half_way_and_resumed(tmp_path,
+                                                                       monkeypatch):
     """The acceptance's 200 cases (:func:`_large_sweep`) on 2 pool workers: SIGINT once 100
     are stored, then --resume. Checked: the resumed run computed exactly the cases not
     stored (counted by the run token of each record), the interrupted run's records are in
@@ -669,8 +673,11 @@ def test_a_200_case_optimisation_sweep_interrupted_half_way_and_resumed(tmp_path
     before = {p.stem: p.read_text() for p in sorted(cases.glob("*.json"))}
     stored = len(before)
     assert n // 2 <= stored < n        # (cases in flight at the interrupt may finish)
-    again = subprocess.run(command + ["--resume"], env={**env, "GAITOPT_RUN_TOKEN": "second"},
-                           cwd=tmp_path)
+    # the resumed run in this process (its pool's 2 workers are processes all the same): it
+    # reads only the store on disk, as a process of its own would
+    monkeypatch.setattr(studies, "RUN_TOKEN", "second")      # ($GAITOPT_RUN_TOKEN, read
+    monkeypatch.chdir(tmp_path)                                # at import)
+    again = main(command[3:] + ["--resume"])
     assert not partial_path(out).exists()
     records = _records(out / "cases")
     assert len(records) == n
@@ -692,7 +699,7 @@ def test_a_200_case_optimisation_sweep_interrupted_half_way_and_resumed(tmp_path
         assert row["forward_speed [m/s]"] == _cell(r["metrics"]["forward_speed"])
         assert row["parameters"] == json.dumps(r["parameters"])
     verified = sum(r["status"] == "verified" for r in rows)
-    assert again.returncode == (0 if verified == n else 1)
+    assert again == (0 if verified == n else 1)
     assert verified >= 0.9 * n                  # (one of 200 failed the fine-grid test)
     assert sum("envelope_limit" in r["active_limits"] for r in rows) >= n // 2
     # the resumed run's cases are an uninterrupted run's: recomputed here
