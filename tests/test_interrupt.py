@@ -36,7 +36,6 @@ import pytest
 import yaml
 
 import gaitopt
-from gaitopt.codegen.cache import cache_dir
 from gaitopt.interrupt import descendants
 from gaitopt.optimize.driver import build_nlp
 from gaitopt.problem import load_problem
@@ -86,13 +85,18 @@ def survivors(children: set[int]) -> list[int]:
     return sorted(c for c in children if alive(c))
 
 
-def compiled_entries() -> set[str]:
-    """The names in the compile cache the children use (they inherit this environment's
-    ``GAITOPT_CACHE``): a run that adds one has compiled."""
+# the compiler's processes (gaitopt's gcc, or cc, and the passes it runs): a run with one
+# among its descendants compiled
+COMPILERS = frozenset({"gcc", "cc", "cc1", "as", "collect2", "ld"})
+
+
+def command_name(pid: int) -> str:
+    """The process's command name (``/proc/<pid>/comm``), empty once it has ended."""
     try:
-        return {p.name for p in cache_dir().iterdir()}
+        with open(f"/proc/{pid}/comm") as fh:
+            return fh.read().strip()
     except OSError:
-        return set()
+        return ""
 
 
 def snapshot(folder: Path) -> dict[str, str]:
@@ -120,6 +124,7 @@ class Run:
     stderr: str
     exit_after_signal: float | None = None      # s, None if no signal was sent
     children: set[int] = field(default_factory=set)
+    compiled: bool = False                      # a compiler ran among its descendants
 
 
 def run(argv: list[str], cwd: Path, signum: int | None = None,
@@ -137,9 +142,12 @@ def run(argv: list[str], cwd: Path, signum: int | None = None,
     for r in readers:
         r.start()
     children: set[int] = set()
+    compiled = False
     start, sent = time.monotonic(), None
     while proc.poll() is None:
-        children |= set(descendants(proc.pid))
+        new = set(descendants(proc.pid)) - children
+        compiled = compiled or any(command_name(c) in COMPILERS for c in new)
+        children |= new
         now = time.monotonic() - start
         due = signum is not None and sent is None and (
             (when is not None and now >= when) or (on_write is not None and writing(*on_write))
@@ -154,7 +162,7 @@ def run(argv: list[str], cwd: Path, signum: int | None = None,
     for r in readers:
         r.join()
     return Run(proc.returncode, streams["out"], streams["err"],
-               None if sent is None else ended - sent, children)
+               None if sent is None else ended - sent, children, compiled)
 
 
 # --------------------------------------------------------------------------- the jobs
@@ -212,12 +220,16 @@ class Lane:
         return [*self.argv, "--out", "out"]
 
     def prepare(self) -> bool:
-        """The earlier result, and the job's running time; whether that run compiled (the
-        compile cache gained an entry while it ran, a cold cache's first run for this shape,
-        or another test's compile beside it). A compiling run's time is no warm run's: it
-        would put most random moments after a warm try has already finished, so the caller
-        prepares again. (One lane's first run warms the cache for all: they share it.)"""
-        before = compiled_entries()
+        """The earlier result, and the job's running time; whether that run compiled (a
+        compiler among its processes: a cold cache's first run for this shape). A compiling
+        run's time is no warm run's: it would put most random moments after a warm try has
+        already finished, so the caller prepares again. (One lane's first run warms the
+        cache for all: they share it.)
+
+        Asked of the run's own processes, not of the cache folder: on the suite's cold cache
+        the other worker's tests can add entries all through these tests' first minute, and
+        any new entry beside a warm run made it run again (a whole run of the job for
+        nothing: 2.5-5 s of CPU from the command line)."""
         start = time.monotonic()
         first = run(self.out(), self.folder)
         self.duration = time.monotonic() - start
@@ -225,7 +237,7 @@ class Lane:
         self.baseline_code = first.code
         self.earlier = snapshot(self.folder / "out")
         self.entries = {p.name for p in self.folder.iterdir()}
-        return compiled_entries() != before
+        return first.compiled
 
     def attempt(self, i: int, signum: int, when: float, on_write: bool) -> None:
         res = run(self.out(), self.folder, signum, when,
@@ -277,8 +289,8 @@ def test_interrupts_at_random_moments_are_clean(job, tmp_path):
     # (a sweep's cases are simulate's problem with another angle of attack: the same shape)
     compile_for(tmp_path / ("optimize.yaml" if job == "optimize" else "simulate.yaml"),
                 optimize=job == "optimize")
-    if lanes[0].prepare():          # it compiled all the same (another test's new entry
-        lanes[0].prepare()          # beside it): again, warm
+    if lanes[0].prepare():          # it compiled all the same (a piece compile_for does not
+        lanes[0].prepare()          # build): again, warm
     threads = [threading.Thread(target=lane.prepare) for lane in lanes[1:]]
     for t in threads:
         t.start()
