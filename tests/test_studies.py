@@ -579,8 +579,9 @@ def test_optimisation_sweep_interrupted_and_resumed(tmp_path, monkeypatch):
         partial_path(out).name]
     stored = len(list(cases.glob("*.json")))
     assert 2 <= stored < 6
-    monkeypatch.setattr(studies, "RUN_TOKEN", "second")      # ($GAITOPT_RUN_TOKEN, read
-    monkeypatch.chdir(tmp_path)                                # at import)
+    # the run token, $GAITOPT_RUN_TOKEN of a process of its own, read at import
+    monkeypatch.setattr(studies, "RUN_TOKEN", "second")
+    monkeypatch.chdir(tmp_path)
     assert main(["sweep", str(path), "--quiet", "--jobs", "1", "--out", str(out),
                  "--resume"]) == 0
     assert not partial_path(out).exists()
@@ -675,8 +676,9 @@ def test_a_200_case_optimisation_sweep_interrupted_half_way_and_resumed(tmp_path
     assert n // 2 <= stored < n        # (cases in flight at the interrupt may finish)
     # the resumed run in this process (its pool's 2 workers are processes all the same): it
     # reads only the store on disk, as a process of its own would
-    monkeypatch.setattr(studies, "RUN_TOKEN", "second")      # ($GAITOPT_RUN_TOKEN, read
-    monkeypatch.chdir(tmp_path)                                # at import)
+    # the run token, $GAITOPT_RUN_TOKEN of a process of its own, read at import
+    monkeypatch.setattr(studies, "RUN_TOKEN", "second")
+    monkeypatch.chdir(tmp_path)
     again = main(command[3:] + ["--resume"])
     assert not partial_path(out).exists()
     records = _records(out / "cases")
