@@ -36,6 +36,7 @@ import pytest
 import yaml
 
 import gaitopt
+from gaitopt.codegen.cache import cache_dir
 from gaitopt.interrupt import descendants
 from gaitopt.optimize.driver import build_nlp
 from gaitopt.problem import load_problem
@@ -85,18 +86,13 @@ def survivors(children: set[int]) -> list[int]:
     return sorted(c for c in children if alive(c))
 
 
-# the compiler's processes (gaitopt's gcc, or cc, and the passes it runs): a run with one
-# among its descendants compiled
-COMPILERS = frozenset({"gcc", "cc", "cc1", "as", "collect2", "ld"})
-
-
-def command_name(pid: int) -> str:
-    """The process's command name (``/proc/<pid>/comm``), empty once it has ended."""
+def compiled_entries() -> set[str]:
+    """The names in the compile cache the children use (they inherit this environment's
+    ``GAITOPT_CACHE``): a run that adds one has compiled."""
     try:
-        with open(f"/proc/{pid}/comm") as fh:
-            return fh.read().strip()
+        return {p.name for p in cache_dir().iterdir()}
     except OSError:
-        return ""
+        return set()
 
 
 def snapshot(folder: Path) -> dict[str, str]:
@@ -124,7 +120,6 @@ class Run:
     stderr: str
     exit_after_signal: float | None = None      # s, None if no signal was sent
     children: set[int] = field(default_factory=set)
-    compiled: bool = False                      # a compiler ran among its descendants
 
 
 def run(argv: list[str], cwd: Path, signum: int | None = None,
@@ -142,12 +137,9 @@ def run(argv: list[str], cwd: Path, signum: int | None = None,
     for r in readers:
         r.start()
     children: set[int] = set()
-    compiled = False
     start, sent = time.monotonic(), None
     while proc.poll() is None:
-        new = set(descendants(proc.pid)) - children
-        compiled = compiled or any(command_name(c) in COMPILERS for c in new)
-        children |= new
+        children |= set(descendants(proc.pid))
         now = time.monotonic() - start
         due = signum is not None and sent is None and (
             (when is not None and now >= when) or (on_write is not None and writing(*on_write))
@@ -162,7 +154,7 @@ def run(argv: list[str], cwd: Path, signum: int | None = None,
     for r in readers:
         r.join()
     return Run(proc.returncode, streams["out"], streams["err"],
-               None if sent is None else ended - sent, children, compiled)
+               None if sent is None else ended - sent, children)
 
 
 # --------------------------------------------------------------------------- the jobs
@@ -220,16 +212,12 @@ class Lane:
         return [*self.argv, "--out", "out"]
 
     def prepare(self) -> bool:
-        """The earlier result, and the job's running time; whether that run compiled (a
-        compiler among its processes: a cold cache's first run for this shape). A compiling
-        run's time is no warm run's: it would put most random moments after a warm try has
-        already finished, so the caller prepares again. (One lane's first run warms the
-        cache for all: they share it.)
-
-        Asked of the run's own processes, not of the cache folder: on the suite's cold cache
-        the other worker's tests can add entries all through these tests' first minute, and
-        any new entry beside a warm run made it run again (a whole run of the job for
-        nothing: 2.5-5 s of CPU from the command line)."""
+        """The earlier result, and the job's running time; whether that run compiled (the
+        compile cache gained an entry while it ran, a cold cache's first run for this shape,
+        or another test's compile beside it). A compiling run's time is no warm run's: it
+        would put most random moments after a warm try has already finished, so the caller
+        prepares again. (One lane's first run warms the cache for all: they share it.)"""
+        before = compiled_entries()
         start = time.monotonic()
         first = run(self.out(), self.folder)
         self.duration = time.monotonic() - start
@@ -237,7 +225,7 @@ class Lane:
         self.baseline_code = first.code
         self.earlier = snapshot(self.folder / "out")
         self.entries = {p.name for p in self.folder.iterdir()}
-        return first.compiled
+        return compiled_entries() != before
 
     def attempt(self, i: int, signum: int, when: float, on_write: bool) -> None:
         res = run(self.out(), self.folder, signum, when,
@@ -289,8 +277,8 @@ def test_interrupts_at_random_moments_are_clean(job, tmp_path):
     # (a sweep's cases are simulate's problem with another angle of attack: the same shape)
     compile_for(tmp_path / ("optimize.yaml" if job == "optimize" else "simulate.yaml"),
                 optimize=job == "optimize")
-    if lanes[0].prepare():          # it compiled all the same (a piece compile_for does not
-        lanes[0].prepare()          # build): again, warm
+    if lanes[0].prepare():          # it compiled all the same (another test's new entry
+        lanes[0].prepare()          # beside it): again, warm
     threads = [threading.Thread(target=lane.prepare) for lane in lanes[1:]]
     for t in threads:
         t.start()
