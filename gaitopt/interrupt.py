@@ -48,6 +48,7 @@ from typing import Callable, Iterator
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 WATCH_PERIOD = 0.05      # s between the watchdog's rounds of ending child processes
+RESEND_PERIOD = 0.005    # s between the sends of a signal whose Interrupted was swallowed
 
 
 class Interrupted(KeyboardInterrupt):
@@ -98,9 +99,32 @@ def _unraisable(unraisable) -> None:
     the program runs (:func:`_handler`). Anything else goes to the previous hook."""
     if isinstance(unraisable.exc_value, Interrupted) and not _state.complete:
         _state.lost = True
-        threading.Timer(0.005, os.kill, (os.getpid(), unraisable.exc_value.signum)).start()
+        threading.Thread(target=_send_again, args=(unraisable.exc_value.signum,), daemon=True,
+                         name="gaitopt-resend").start()
         return
     _previous_unraisable(unraisable)
+
+
+def _send_again(signum: int) -> None:
+    """The swallowed signal sent again every :data:`RESEND_PERIOD` until the handler has
+    raised it. Not once: a send can land while this hook still runs (starting this thread
+    can take longer than the period on a loaded machine), and an exception raised in the
+    hook is lost as well ("Exception ignored in sys.unraisablehook"): the handler then
+    leaves it for the next send (:func:`_in_hook`)."""
+    while True:
+        time.sleep(RESEND_PERIOD)
+        if not _state.lost or _state.complete:
+            return
+        os.kill(os.getpid(), signum)
+
+
+def _in_hook(frame) -> bool:
+    """Whether ``frame`` runs inside :func:`_unraisable` (or what it calls)."""
+    while frame is not None:
+        if frame.f_code is _unraisable.__code__:
+            return True
+        frame = frame.f_back
+    return False
 
 
 _previous_unraisable = sys.unraisablehook
@@ -108,7 +132,10 @@ _previous_unraisable = sys.unraisablehook
 
 def _handler(signum: int, frame) -> None:
     if _state.lost and not _state.complete:
-        # the first signal's Interrupted was swallowed (_unraisable): raise it here instead
+        # the first signal's Interrupted was swallowed (_unraisable): raise it here instead,
+        # unless here is the hook itself (it would be swallowed again: the next send)
+        if _in_hook(frame):
+            return
         _state.lost = False
         if _state.depth == 0:
             raise Interrupted(_state.received or signum)

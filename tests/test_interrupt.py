@@ -364,8 +364,15 @@ def test_an_interrupt_during_a_compile_ends_the_compiler_too(signum, rhs_only_ca
 
 
 SWALLOWED = '''
-import os, signal, sys, time, weakref
+import os, signal, sys, threading, time, weakref
 from gaitopt import interrupt
+
+if {slow_start}:
+    started = threading.Thread.start
+    def slow_start(self):        # a thread's start returns late, as on a loaded machine: the
+        started(self)            # signal sent again lands while the hook that started the
+        time.sleep(0.05)         # sending thread still runs
+    threading.Thread.start = slow_start
 
 class Node:
     pass
@@ -388,15 +395,20 @@ except interrupt.Interrupted as exc:
 '''
 
 
-@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
-def test_a_signal_inside_a_weakref_callback_still_interrupts_in_one_line(signum):
+@pytest.mark.parametrize("signum, slow_start", [(signal.SIGINT, False), (signal.SIGTERM, False),
+                                               (signal.SIGINT, True)])
+def test_a_signal_inside_a_weakref_callback_still_interrupts_in_one_line(signum, slow_start):
     """Python ignores an exception raised in a weakref callback (or a ``__del__``): it prints
     "Exception ignored in" with a traceback and goes on. A job's signal that lands there (seen
     at random moments of a simulate job, in matplotlib's TransformNode callbacks during
     garbage collection) must neither print that nor be lost: it is raised again where the
-    program runs, well within the 5 s the loop waits (it is sent again 5 ms later)."""
+    program runs, well within the 5 s the loop waits (it is sent again 5 ms later). Also when
+    the signal sent again lands while the hook still runs (``slow_start``: a thread that
+    starts late, as under load: a failure of the suite at load 6-7), where an exception is
+    swallowed too."""
     name = signal.Signals(signum).name
-    proc = subprocess.run([sys.executable, "-c", SWALLOWED.format(name=name)],
+    proc = subprocess.run([sys.executable, "-c", SWALLOWED.format(name=name,
+                                                                  slow_start=slow_start)],
                           capture_output=True, text=True, timeout=60)
     assert proc.stdout.strip() == f"interrupted {int(signum)}", proc.stdout + proc.stderr
     assert proc.stderr == ""
