@@ -64,6 +64,7 @@ def optimize_case(argument: dict[str, Any]) -> Record:
     result = optimize_run(problem)
     sol, ver = result.solution, result.verification
     comp = result.comparison()
+    solving = result.solving()
     window = Samples.of(ver.orbit, slice(result.solution_window_first(), None))
     metrics = {**evaluate(CASE_STEADY, window), **evaluate(CASE_WHOLE, window)}
     return {
@@ -74,7 +75,7 @@ def optimize_case(argument: dict[str, Any]) -> Record:
         "metrics": metrics,
         "energy_per_distance": per_distance(comp["optimised"]),
         "active": list(sol.active), "failures": list(ver.failures),
-        "iterations": sum(result.solving()[k] for k in ("iterations", "refine_iterations")),
+        "iterations": sum(solving[k] for k in ("iterations", "refine_iterations")),
         "nodes": sol.states[:N_BODY_STATES].tolist(),
         "paper_gait": {**comp["paper_gait"],
                        "energy_per_distance": per_distance(comp["paper_gait"])},

@@ -63,6 +63,11 @@ def parent_of(node: Any, path: str) -> tuple[Any, str | int]:
     return container, int(last) if isinstance(container, list) else last
 
 
+def no_item(here: str, index: str | int, size: int) -> str:
+    """The message for a list item that does not exist (``set_path``, ``deep_merge``)."""
+    return f"{here}: no item {index} in a list of {size} values"
+
+
 def set_path(raw: dict[str, Any], path: str, value: Any, where: str,
              keep_quantity: bool = False) -> None:
     """Set ``value`` at the dotted ``path`` of a problem mapping, creating missing mappings.
@@ -85,8 +90,7 @@ def set_path(raw: dict[str, Any], path: str, value: Any, where: str,
             key: Any = part
         elif isinstance(node, list):
             if not part.isdigit() or int(part) >= len(node):
-                raise ProblemError(f"{where}: {here}: no item {part} in a list of "
-                                   f"{len(node)} values")
+                raise ProblemError(f"{where}: {no_item(here, part, len(node))}")
             key = int(part)
         else:
             parent = ".".join(parts[:depth])
@@ -127,10 +131,9 @@ def deep_merge(base: dict[str, Any], extra: dict[str, Any], _at: str = "") -> di
         elif (isinstance(value, dict) and isinstance(current, list) and value
               and all(isinstance(index, str) and index.isdigit() for index in value)):
             for index, item in value.items():
-                if int(index) >= len(current):
-                    raise LookupError(f"{here}.{index}: no item {index} in a list of "
-                                      f"{len(current)} values")
                 i = int(index)
+                if i >= len(current):
+                    raise LookupError(no_item(f"{here}.{index}", index, len(current)))
                 current[i] = (deep_merge(current[i], item, f"{here}.{index}")
                               if isinstance(item, dict) and isinstance(current[i], dict)
                               else copy.deepcopy(item))
