@@ -146,7 +146,7 @@ def _read_csv(path: Path) -> tuple[dict[str, np.ndarray], dict[str, str]]:
                            f"header {len(header)}")
     named = {}
     for j, key in enumerate(header):
-        cells = [row[j] if j < len(row) else "" for row in body]
+        cells = [row[j] for row in body]
         try:
             named[key] = np.array([float(c) if c != "" else np.nan for c in cells])
         except ValueError:
