@@ -148,8 +148,9 @@ def build_parser() -> argparse.ArgumentParser:
     add_executor_flags(swp, _positive_int, jobs=False)
     add_executor_flags(opt, _positive_int)
     opt.add_argument("--no-animation", action="store_true",
-                     help="do not draw race.gif (the problem's own gait and the optimum swimming side "
-                          "by side from rest; about half of a small problem's run time)")
+                     help="do not draw race.gif (the problem's own gait and the optimum "
+                          "swimming side by side from rest; about half of a small problem's "
+                          "run time)")
     cal = _problem_job(sub, "calibrate", "fit uncertain parameters to target figures (IPOPT "
                        "through the dynamics), verify by simulation", "calibrate")
     cal.add_argument("--write-robot", metavar="PATH",
