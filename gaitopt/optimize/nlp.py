@@ -142,9 +142,10 @@ RESTART_MU = 1e-4
 # they share the compiled ones. Building them again cost 0.03 / 0.06 / 0.21 s of CPU per
 # solver for 4 (the shipped robot) / 8 / 16 posterior links, against 0.4 / 0.8 / 2.8 s for
 # the first; given, 0.002 s (benchmarks/solver_variants.py, load 9). The optimum is the same
-# to the bit.
+# to the bit. A solver without one of them (no nlp_hess_l under a limited-memory Hessian)
+# hands on the others.
 AUTOMATIC_DERIVATIVES = {"nlp_grad_f": "grad_f", "nlp_jac_g": "jac_g",
-                         "nlp_hess_l": "hess_lag"}      # (no Hessian: limited-memory)
+                         "nlp_hess_l": "hess_lag"}
 
 
 @dataclass(frozen=True)
