@@ -192,9 +192,12 @@ def verify(nlp: GaitNLP, sol: NLPSolution, x_rest: np.ndarray,
 # model on both sides, what they measure is the transcription's discretisation error (RK4's
 # step, a peak or a limit reached between the nodes), which a finer grid shrinks. The runs
 # from rest are not among them: they test the gait, not the grid.
-GRID_CRITERIA = frozenset({"max_node_deviation_scaled", "objective_rel_error",
-                           "speed_rel_error", "max_limit_violation_rel",
-                           "min_speed_shortfall_rel"})
+# Each with the field of the verification spec that is its tolerance.
+GRID_TOLERANCES = (("max_node_deviation_scaled", "node_state"),
+                   ("objective_rel_error", "objective"), ("speed_rel_error", "objective"),
+                   ("max_limit_violation_rel", "constraint"),
+                   ("min_speed_shortfall_rel", "constraint"))
+GRID_CRITERIA = frozenset(name for name, _ in GRID_TOLERANCES)
 
 
 def failure_text(failures: list[str], hint: str = "") -> str:
@@ -235,14 +238,8 @@ def gating_criteria(figures: dict[str, float], V, startup: str = "free") -> list
     startup : {'free', 'within_limits'}
         'within_limits': the start's limits gate too.
     """
-    out = [Criterion("max_node_deviation_scaled", figures["max_node_deviation_scaled"],
-                     V.node_state),
-           Criterion("objective_rel_error", figures["objective_rel_error"], V.objective),
-           Criterion("speed_rel_error", figures["speed_rel_error"], V.objective),
-           Criterion("max_limit_violation_rel", figures["max_limit_violation_rel"],
-                     V.constraint),
-           Criterion("min_speed_shortfall_rel", figures["min_speed_shortfall_rel"],
-                     V.constraint)]
+    out = [Criterion(name, figures[name], getattr(V, tolerance))
+           for name, tolerance in GRID_TOLERANCES]
     if "orbit_heading_error" in figures:
         out.append(Criterion("orbit_heading_error", figures["orbit_heading_error"], HEADING))
     if "settled_steady" in figures:
