@@ -486,7 +486,7 @@ def test_a_periodic_optimum_not_run_from_rest_says_so_beside_verified(paper_orbi
     assert ver.verified and ver.skipped == (NOT_FROM_REST,)
     summary = {**result.summary(), "verification": ver.to_dict()}
     report = report_markdown(summary, "orbit", race=False)
-    assert f"Verified: **True**." in report and f"**Not checked:** {NOT_FROM_REST}." in report
+    assert "Verified: **True**." in report and f"**Not checked:** {NOT_FROM_REST}." in report
 
 
 def test_a_transient_optimum_says_its_limits_hold_over_the_horizon_only():
@@ -494,11 +494,18 @@ def test_a_transient_optimum_says_its_limits_hold_over_the_horizon_only():
     robot, still accelerating, exceeded its servo envelope after it (max_speed_from_rest run
     on to 30 s: 1.007 of it; a reactive 3-link robot's fastest 3 s start: 1.057; both
     'verified' with no word of it). It is now said beside verified, as a periodic orbit not
-    run from rest is."""
+    run from rest is: verify() of a transient result (its CPG fixed, a 1 s horizon of 16
+    intervals: a cheap NLP) names BEYOND_HORIZON among the checks not made."""
     from gaitopt.optimize.verify import BEYOND_HORIZON, NOT_FROM_REST, not_checked
-    assert not_checked(False, 0) == not_checked(False, 10) == (BEYOND_HORIZON,)
-    assert not_checked(True, 0) == (NOT_FROM_REST,) and not_checked(True, 10) == ()
-
+    result = _orbit_of({"frequency": 1.5}, kind="transient", horizon=1.0, final_window=0.5,
+                       transcription={"intervals": 16, "substeps": 2})
+    assert result.solved
+    assert result.verification.skipped == (BEYOND_HORIZON,)
+    assert result.verification.to_dict()["skipped"] == [BEYOND_HORIZON]
+    # whatever the from-rest settings, since a transient starts from rest
+    assert not_checked(False, 10, "free", 0.3, 0.01) == (BEYOND_HORIZON,)
+    assert not_checked(True, 0, "within_limits", 0.0, 0.01) == (NOT_FROM_REST,)
+    assert not_checked(True, 10, "within_limits", 0.0, 0.01) == ()
 
 
 def test_a_free_start_over_the_limits_is_said_beside_verified():

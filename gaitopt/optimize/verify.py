@@ -70,8 +70,8 @@ BEYOND_HORIZON = ("the gait past the horizon (the CPG runs it on): the limits ar
                   "them after it")
 
 
-def not_checked(periodic: bool, settle_cycles: int, startup: str = "within_limits",
-                start_excess: float = 0.0, tolerance: float = math.inf) -> tuple[str, ...]:
+def not_checked(periodic: bool, settle_cycles: int, startup: str, start_excess: float,
+                tolerance: float) -> tuple[str, ...]:
     """The checks a problem leaves out, each with what it leaves unknown (said beside
     ``verified``): a periodic orbit not run from rest; a transient gait past its horizon
     (the claim is the horizon's; a gait kept on after it was verified as within limits); and
