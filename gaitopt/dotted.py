@@ -12,7 +12,7 @@ from __future__ import annotations
 import copy
 from typing import Any
 
-from .reader import ProblemError, quote
+from .reader import ProblemError, plain_value, quote
 
 
 def split(path: str) -> list[str]:
@@ -103,6 +103,20 @@ def set_path(raw: dict[str, Any], path: str, value: Any, where: str,
             node[key]["value"] = copy.deepcopy(value)
         else:
             node[key] = copy.deepcopy(value)
+
+
+def set_paths(raw: dict[str, Any], changes: dict[str, Any], where: str) -> None:
+    """Set each of ``changes`` (dotted path -> value given through the API) in ``raw``,
+    each value held to a file's rules first (:func:`gaitopt.reader.plain_value`): the
+    ``replace`` of a problem, a sweep and a calibration.
+
+    Raises
+    ------
+    ProblemError
+        A value a file could not give, or a path :func:`set_path` refuses.
+    """
+    for path, value in changes.items():
+        set_path(raw, path, plain_value(value, path, where), where)
 
 
 def deep_merge(base: dict[str, Any], extra: dict[str, Any], _at: str = "") -> dict[str, Any]:

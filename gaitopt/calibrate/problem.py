@@ -12,7 +12,7 @@ from typing import Any
 from pydantic import BaseModel, ValidationError
 
 from .. import dotted
-from ..reader import ProblemError, field_name, plain_value, quote, read_input
+from ..reader import ProblemError, field_name, quote, read_input
 from ..spec import (Problem, RobotCache, format_error, load_robot, problem_from_dict,
                     unit_of)
 from ..spec.calibrate import CALIBRATE_KEY, MAX_PARAMETERS, QUANTITIES, CalibrateSpec
@@ -83,8 +83,7 @@ class Calibration:
             One line naming the file and the field.
         """
         raw = {**copy.deepcopy(self.raw), CALIBRATE_KEY: copy.deepcopy(self.section)}
-        for path, value in changes.items():
-            dotted.set_path(raw, path, plain_value(value, path, self.path), self.path)
+        dotted.set_paths(raw, changes, self.path)
         return calibration_from_dict(raw, self.path, self.base_dir)
 
     def target_modes(self, name: str) -> tuple[str, ...]:

@@ -18,8 +18,8 @@ from typing import Any
 
 from pydantic import ValidationError
 
-from ..dotted import deep_merge, merged_from, set_path
-from ..reader import QUOTE_CHARS, ProblemError, plain_copy, plain_value, quote, read_input
+from ..dotted import deep_merge, merged_from, set_paths
+from ..reader import QUOTE_CHARS, ProblemError, plain_copy, quote, read_input
 from .base import Frozen
 from .errors import error_location, format_error
 from .optimize import relay_amplitude
@@ -76,8 +76,7 @@ class Problem(Frozen):
             ...``), also for a path that names no field.
         """
         raw = copy.deepcopy(self.raw)
-        for path, value in changes.items():
-            set_path(raw, path, plain_value(value, path, self.path), self.path)
+        set_paths(raw, changes, self.path)
         return problem_from_dict(raw, self.path, Path(self.base_dir))
 
 

@@ -36,8 +36,7 @@ from typing import Any
 
 from .. import dotted
 from ..limits import MAX_CASES
-from ..reader import (QUOTE_CHARS, ProblemError, field_name, plain_copy, plain_value,
-                      quote, read_input)
+from ..reader import QUOTE_CHARS, ProblemError, field_name, plain_copy, quote, read_input
 from .load import Problem, RobotCache, problem_from_dict
 from .problem import NAME_MAX_LENGTH, plain_name
 
@@ -139,8 +138,7 @@ class Sweep:
             validate.
         """
         raw = {**copy.deepcopy(self.base), SWEEP_KEY: copy.deepcopy(self.section)}
-        for path, value in changes.items():
-            dotted.set_path(raw, path, plain_value(value, path, self.path), self.path)
+        dotted.set_paths(raw, changes, self.path)
         return sweep_from_dict(raw, self.path, self.base_dir)
 
 
