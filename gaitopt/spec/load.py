@@ -22,7 +22,6 @@ from ..dotted import deep_merge, merged_from, set_paths
 from ..reader import QUOTE_CHARS, ProblemError, plain_copy, quote, read_input
 from .base import Frozen
 from .errors import error_location, format_error
-from .optimize import relay_amplitude
 from .problem import CPGConstants, Gait, ProblemSpec, Simulation
 from .robot import Robot
 from .work import check_optimize, check_work
@@ -200,18 +199,11 @@ def _check_gait(problem: ProblemSpec, robot: Robot, where: str) -> None:
     if robot.fins is None and "fin_phase" in gait.model_fields_set:
         raise ProblemError(f"{where}: gait.fin_phase: the robot has no fins")
     variables = problem.optimize.variables if problem.optimize is not None else None
-    amplitudes = variables.amplitudes if variables is not None else None
-    if amplitudes is not None and not amplitudes.fixed and amplitudes.max is not None:
-        floor = relay_amplitude(problem.optimize.relay_rate, cpg.coupling_weight)
-        if amplitudes.max < floor:       # (IPOPT raised on lower > upper bounds: a traceback)
-            raise ProblemError(f"{where}: optimize.variables.amplitudes.max: {amplitudes.max} "
-                               f"rad is below the least amplitude {floor:g} rad every joint "
-                               "keeps to relay the phase coupling (optimize.relay_rate / "
-                               "cpg.coupling_weight): raise it or lower relay_rate")
-    for name in ("fin_phase", "angle_of_attack"):    # (their defaults: no word of the fins)
-        if robot.fins is None and variables is not None and name in variables.model_fields_set:
-            raise ProblemError(f"{where}: optimize.variables.{name}: the robot has no fins "
-                               "(a bound on a variable of the fins)")
+    if robot.fins is None and variables is not None:
+        for name in ("fin_phase", "angle_of_attack"):    # (their defaults: no word of fins)
+            if name in variables.model_fields_set:
+                raise ProblemError(f"{where}: optimize.variables.{name}: the robot has no "
+                                   "fins (a bound on a variable of the fins)")
 
 
 def _check_mode(problem: ProblemSpec, robot: Robot, where: str, robot_path: Path) -> None:

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 from ..limits import MAX_CYCLES, MAX_RK4_STEPS, MAX_SAMPLES, REST_SAMPLE_INTERVAL
 from ..reader import ProblemError
+from .optimize import relay_amplitude
 from .problem import ProblemSpec
 
 
@@ -80,14 +81,23 @@ def check_work(spec: ProblemSpec, where: str) -> None:
 
 
 def check_optimize(spec: ProblemSpec, where: str) -> None:
-    """An optimisation starts from a swimming gait; a transient one's horizon within the
-    limit on cycles (at the largest frequency its bounds allow)."""
+    """An optimisation starts from a swimming gait; its amplitudes' upper bound leaves room
+    for the least amplitude that relays the phase coupling; a transient one's horizon within
+    the limit on cycles (at the largest frequency its bounds allow)."""
     opt = spec.optimize
     if opt is None:
         return
     if spec.frequency <= 0:
         raise ProblemError(f"{where}: gait.drive: the reference gait rests (drive below "
                            "cpg.drive_low): no initial guess to start the optimisation from")
+    amplitudes = opt.variables.amplitudes
+    if not amplitudes.fixed and amplitudes.max is not None:
+        floor = relay_amplitude(opt.relay_rate, spec.cpg.coupling_weight)
+        if amplitudes.max < floor:       # (IPOPT raised on lower > upper bounds: a traceback)
+            raise ProblemError(f"{where}: optimize.variables.amplitudes.max: {amplitudes.max} "
+                               f"rad is below the least amplitude {floor:g} rad every joint "
+                               "keeps to relay the phase coupling (optimize.relay_rate / "
+                               "cpg.coupling_weight): raise it or lower relay_rate")
     if opt.kind == "transient" and opt.horizon is not None:
         top = opt.variables.frequency.max
         fastest = max(spec.frequency, top if top is not None else 0.0)
