@@ -422,12 +422,13 @@ class GaitNLP:
         hi = np.full(self.w.numel(), np.inf)
         ref = self.theta_from_p(self.p_ref)
         th = self.wl.slice("theta")
+        held = np.zeros(self.tl.size, dtype=bool)      # the entries kept at the gait's values
         for name, _ in self.tl.entries:
             b = getattr(V, name)
-            sl = self.tl.slice(name)
-            sl = slice(th.start + sl.start, th.start + sl.stop)
+            own = self.tl.slice(name)
+            sl = slice(th.start + own.start, th.start + own.stop)
             if b.fixed:
-                lo[sl] = hi[sl] = ref[self.tl.slice(name)]
+                held[own] = True
                 continue
             if b.min is not None:
                 lo[sl] = b.min
@@ -435,13 +436,12 @@ class GaitNLP:
                 hi[sl] = b.max
             if name == "amplitudes":             # every joint relays the coupling
                 lo[sl] = np.maximum(lo[sl], self.relay_amplitude)
-        if self.held_fins:                       # fish mode: held fins, at the gait's values
-            fins = th.start + self.tl.slice("amplitudes").start + self.model.topology.n_body
-            lo[fins] = hi[fins] = 0.0            # (joint 1 locks through joint 2, not them)
+        if self.held_fins:      # fish mode: the fins' amplitude (0 in the gait's values:
+            # joint 1 locks through joint 2, not them), phase and angle of attack held
+            held[self.tl.slice("amplitudes").start + self.model.topology.n_body] = True
             for name in ("fin_phase", "angle_of_attack"):
-                sl = self.tl.slice(name)
-                lo[th.start + sl.start:th.start + sl.stop] = \
-                    hi[th.start + sl.start:th.start + sl.stop] = ref[sl]
+                held[self.tl.slice(name)] = True
+        lo[th][held] = hi[th][held] = ref[held]
         lo[self.wl.slice("peak")] = 0.0   # the lifted copies stay free: tied by equalities
         return lo, hi
 
