@@ -240,7 +240,6 @@ def test_result_load_refuses_other_folders(tmp_path):
         gaitopt.Result.load(tmp_path / "plain")
 
 
-
 def test_a_pareto_front_loads_back():
     """A Pareto front's folder (pareto.json, pareto.csv: no summary.json) loads as a
     ParetoRun, its points as arrays; before, Result.load said "summary.json: missing from

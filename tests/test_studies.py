@@ -698,8 +698,10 @@ def test_a_resume_key_changes_with_the_robot_file_and_the_warm_start(tmp_path):
     robot.write_text(robot.read_text().replace("value: 2.4,", "value: 4.0,", 1))
     second = key()
     assert second != first
-    manifest = guess / ".gaitopt-result.json"
-    manifest.write_text(manifest.read_text().replace('"state"', ' "state"', 1))
+    manifest = guess / ".gaitopt-result.json"             # the warm start's folder rewritten
+    written = json.loads(manifest.read_text())             # without its animation: another
+    written["entries"].remove("race.gif")                  # folder, another key
+    manifest.write_text(json.dumps(written))
     assert key() != second
 
 
