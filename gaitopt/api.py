@@ -248,7 +248,11 @@ class Result:
 
     @classmethod
     def read(cls, folder: Path, manifest: dict[str, Any]) -> "Result":
-        raise NotImplementedError
+        """The result from its folder's files (checked complete by :meth:`load`): the JSON
+        document ``files[0]`` and the table ``files[1]``, by column."""
+        data = _json(folder / cls.files[0])
+        arrays, units = _read_csv(folder / cls.files[1])
+        return cls(_name_from(data, folder), data, arrays, units, data.get("problem_file"))
 
 
 def _json(path: Path) -> dict[str, Any]:
@@ -294,12 +298,6 @@ class SimulationRun(Result):
         result.save_csv(folder / "trajectory.csv")
         figures.simulation_figures(result, folder, title=self.name)
         animation.save_motion(result, folder / animation.MOTION_FILE, mode=self.mode)    # for `animate`
-
-    @classmethod
-    def read(cls, folder: Path, manifest: dict[str, Any]) -> "SimulationRun":
-        data = _json(folder / "summary.json")
-        arrays, units = _read_csv(folder / "trajectory.csv")
-        return cls(_name_from(data, folder), data, arrays, units, data.get("problem_file"))
 
 
 @dataclass(frozen=True)
@@ -356,12 +354,6 @@ class SweepRun(Result):
         (folder / "sweep.json").write_text(dumps(self.summary) + "\n")
         sweep_figures.sweep_figures(result, folder)
 
-    @classmethod
-    def read(cls, folder: Path, manifest: dict[str, Any]) -> "SweepRun":
-        data = _json(folder / "sweep.json")
-        arrays, units = _read_csv(folder / "sweep.csv")
-        return cls(_name_from(data, folder), data, arrays, units, data.get("problem_file"))
-
 
 @dataclass(frozen=True)
 class ParetoRun(Result):
@@ -372,12 +364,6 @@ class ParetoRun(Result):
 
     kind: ClassVar[str] = "optimize"
     files: ClassVar[tuple[str, ...]] = ("pareto.json", "pareto.csv")
-
-    @classmethod
-    def read(cls, folder: Path, manifest: dict[str, Any]) -> "ParetoRun":
-        data = _json(folder / "pareto.json")
-        arrays, units = _read_csv(folder / "pareto.csv")
-        return cls(_name_from(data, folder), data, arrays, units, data.get("problem_file"))
 
 
 @dataclass(frozen=True)
