@@ -229,15 +229,16 @@ class Result:
         manifest = read_manifest(folder)
         if manifest is None:
             raise ProblemError(f"{folder}: not a gaitopt result folder (no complete manifest)")
-        kinds = {cls.kind: cls for cls in (SimulationRun, OptimizationRun, SweepRun,
-                                           CalibrationRun)}
-        cls = kinds.get(manifest.get("job"))
-        if cls is OptimizationRun and not (folder / "summary.json").exists() \
-                and (folder / "pareto.json").exists():
-            cls = ParetoRun                      # a front: `gaitopt optimize` of a pareto
-        if cls is None:
+        classes = (SimulationRun, OptimizationRun, ParetoRun, SweepRun, CalibrationRun)
+        of_job = [cls for cls in classes if cls.kind == manifest.get("job")]
+        if not of_job:
+            kinds = dict.fromkeys(cls.kind for cls in classes)
             raise ProblemError(f"{folder}: a result of `gaitopt {manifest.get('job')}`, not "
                                f"of {', '.join(kinds)}")
+        # one job, two results (`gaitopt optimize` of a pareto section writes a front): the
+        # class whose files the manifest lists, else the first (its missing file is named)
+        listed = set(manifest["entries"])
+        cls = next((c for c in of_job if listed.issuperset(c.files)), of_job[0])
         missing = [f for f in cls.files if not (folder / f).is_file()]
         if missing:
             raise ProblemError(f"{folder}: {missing[0]}: missing from the result folder")
