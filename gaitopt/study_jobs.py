@@ -14,13 +14,14 @@ writes no result folder and keeps its resume folder.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import shutil
 import sys
 import time
 from pathlib import Path
 from typing import Any, Callable
 
+from .api import problem_inputs
+from .codegen.cache import sha256_of
 from .optimize.driver import OptimizationResult
 from .spec.optimize import SampledStarts
 from .optimize.warm_start import folder_of
@@ -167,12 +168,11 @@ def files_read(problems: list[Problem]) -> list[tuple[str, str | None]]:
     2.4 kg: 0.6064 m/s) under the new one's name (4.0 kg: 0.5907 m/s afresh)."""
     paths = set()
     for problem in problems:
-        paths.add((Path(problem.base_dir) / problem.spec.robot).resolve())
+        paths.add(Path(problem_inputs(problem)[1]).resolve())      # its robot file
         guess = folder_of(problem)
         if guess is not None:
             paths.add((guess / MANIFEST).resolve())
-    return [(str(path), hashlib.sha256(path.read_bytes()).hexdigest() if path.is_file()
-             else None) for path in sorted(paths)]
+    return [(str(path), sha256_of(path) if path.is_file() else None) for path in sorted(paths)]
 
 
 # --------------------------------------------------------------------------- optimize studies
