@@ -221,7 +221,7 @@ class CaseStore:
     record), copied from another case or from another problem's partial run, is not taken
     as finished: the case is computed again, as a torn file's is. Recomputing, not refusing
     the run, because the other cases' records are sound and the one in doubt costs one case;
-    the ids of the files set aside are in :attr:`refused` for the caller to say so.
+    :meth:`scan` names the files set aside for the caller to say so.
 
     Parameters
     ----------
@@ -237,7 +237,6 @@ class CaseStore:
             self.key = str(json.loads((Path(folder) / PARTIAL_MANIFEST).read_text())["key"])
         except (OSError, ValueError, KeyError, TypeError):
             self.key = ""
-        self.refused: set[str] = set()
 
     def _path(self, case_id: str) -> Path:
         return self.folder / f"{case_id}.json"
@@ -252,20 +251,23 @@ class CaseStore:
         keep their order (not sorted: the tables print a record's mappings in its order)."""
         return json.dumps(record, default=float, allow_nan=True)
 
-    def get(self, case_id: str) -> Record | None:
-        """The record of a finished case, or None: no file, a torn or unreadable one (not
-        finished), or one whose seal does not match its record (added to :attr:`refused`)."""
+    def _read(self, case_id: str) -> tuple[Record | None, bool]:
+        """The record of a finished case (or None), and whether its file was set aside: read
+        whole, but its seal does not match its record."""
         try:
             stored = json.loads(self._path(case_id).read_text())
         except (OSError, ValueError):
-            return None
+            return None, False                  # none, or torn: not finished
         record = stored.get(RECORD) if isinstance(stored, dict) else None
         if (not isinstance(record, dict)
                 or stored.get(SEAL) != self._seal(case_id, self._text(record))):
-            self.refused.add(case_id)
-            return None
-        self.refused.discard(case_id)
-        return record
+            return None, True
+        return record, False
+
+    def get(self, case_id: str) -> Record | None:
+        """The record of a finished case, or None: no file, a torn or unreadable one (not
+        finished), or one whose seal does not match its record."""
+        return self._read(case_id)[0]
 
     def put(self, case_id: str, record: Record) -> None:
         """Write a record atomically (a reader sees the whole file or none), sealed."""
@@ -274,10 +276,22 @@ class CaseStore:
         tmp.write_text(f'{{"{SEAL}": "{self._seal(case_id, text)}", "{RECORD}": {text}}}')
         os.replace(tmp, self._path(case_id))
 
+    def scan(self) -> tuple[list[str], list[str]]:
+        """The ids of the finished cases (files whose seal matches) and of the files set
+        aside (their seal does not: edited, or another case's or run's), each file read
+        once; sorted."""
+        finished, refused = [], []
+        for case_id in sorted(p.stem for p in self.folder.glob("*.json")):
+            record, set_aside = self._read(case_id)
+            if record is not None:
+                finished.append(case_id)
+            elif set_aside:
+                refused.append(case_id)
+        return finished, refused
+
     def ids(self) -> list[str]:
         """The ids of the finished cases (files whose seal matches)."""
-        return [i for i in sorted(p.stem for p in self.folder.glob("*.json"))
-                if self.get(i) is not None]
+        return self.scan()[0]
 
 
 def problem_key(*parts: Any) -> str:
@@ -294,9 +308,10 @@ def partial_path(target: Path) -> Path:
     return target.parent / f".{target.name}.gaitopt-resume"
 
 
-def partial_folder(target: Path, key: str, job: str, resume: bool) -> tuple[Path, int]:
-    """The partial-work folder of a run writing ``target``, and the number of cases it
-    already holds.
+def partial_folder(target: Path, key: str, job: str,
+                   resume: bool) -> tuple[Path, int, list[str]]:
+    """The partial-work folder of a run writing ``target``, the number of cases it already
+    holds, and the ids of the case files it set aside (:meth:`CaseStore.scan`).
 
     Without ``resume`` an earlier partial folder of gaitopt's is started afresh; with it, it
     is continued if it is of the same problem (``key``). A folder there without gaitopt's
@@ -321,7 +336,8 @@ def partial_folder(target: Path, key: str, job: str, resume: bool) -> tuple[Path
         tmp.write_text(json.dumps({"gaitopt": __version__, "job": job, "key": key,
                                    "target": str(target), "created": time.time()}) + "\n")
         os.replace(tmp, manifest)
-    return folder, len(CaseStore(folder).ids())
+    finished, refused = CaseStore(folder).scan()
+    return folder, len(finished), refused
 
 
 def copy_cases(folder: Path, destination: Path) -> None:
@@ -338,8 +354,10 @@ def copy_cases(folder: Path, destination: Path) -> None:
     out = Path(destination) / CASES
     out.mkdir(parents=True, exist_ok=True)
     store = CaseStore(folder)
-    for case_id in store.ids():
-        (out / f"{case_id}.json").write_text(dumps(store.get(case_id), indent=None) + "\n")
+    for path in sorted(src.glob("*.json")):
+        record = store.get(path.stem)           # (a file set aside is no finished case)
+        if record is not None:
+            (out / path.name).write_text(dumps(record, indent=None) + "\n")
 
 
 # --------------------------------------------------------------------------- running

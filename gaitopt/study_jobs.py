@@ -69,18 +69,15 @@ def _target(out: str | None, name: str, problem_file: str):
 def _resume_folder(target, key: str, job: str, resume: bool) -> tuple[Path, CaseStore, int]:
     """The run's resume folder, its case store and the cases it already holds."""
     try:
-        folder, found = partial_folder(target.path, key, job, resume)
+        folder, found, refused = partial_folder(target.path, key, job, resume)
     except PartialError as exc:
         raise ProblemError(str(exc)) from None
-    store = CaseStore(folder)
-    store.ids()                                  # (reads every file: fills store.refused)
-    if store.refused:
-        shown = ", ".join(sorted(store.refused)[:5]) + (", ..." if len(store.refused) > 5
-                                                        else "")
-        print(f"gaitopt: warning: --resume: {len(store.refused)} stored case record(s) not "
+    if refused:
+        shown = ", ".join(refused[:5]) + (", ..." if len(refused) > 5 else "")
+        print(f"gaitopt: warning: --resume: {len(refused)} stored case record(s) not "
               f"as this run wrote them (edited, or another case's or run's): computed again "
               f"({shown})", file=sys.stderr)
-    return folder, store, found
+    return folder, CaseStore(folder), found
 
 
 class _Counter:

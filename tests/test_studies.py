@@ -62,7 +62,7 @@ def _after(argument: dict, record: dict) -> dict:
 def test_store_resume_and_chains_serially(tmp_path):
     """Finished cases are read from the store and not run again; a chained case gets its
     predecessor's record (read from the store too); a failing case is recorded, not raised."""
-    folder, found = partial_folder(tmp_path / "out", "key1", "test", resume=False)
+    folder, found, _ = partial_folder(tmp_path / "out", "key1", "test", resume=False)
     assert found == 0 and folder == partial_path(tmp_path / "out")
     store = CaseStore(folder)
     store.put("a", {"status": "ok", "value": 100, "worker": -1})      # finished before
@@ -91,7 +91,7 @@ def test_a_stored_record_edited_or_moved_is_computed_again(tmp_path):
     field, another case's file copied in its place, or a file of another problem's partial
     run. The store seals each record (its text, case id and the run's key): any of these is
     not a finished case, is computed again, and is named in ``refused``."""
-    folder, _ = partial_folder(tmp_path / "out", "key1", "test", resume=False)
+    folder = partial_folder(tmp_path / "out", "key1", "test", resume=False)[0]
     tasks = [Task(f"t{i}", _square, {"x": i}) for i in range(4)]
     first = run_tasks(tasks, Backend("serial"), CaseStore(folder))
     cases = folder / "cases"
@@ -100,12 +100,13 @@ def test_a_stored_record_edited_or_moved_is_computed_again(tmp_path):
     edited["record"]["value"] = 99                                        # one field
     (cases / "t1.json").write_text(json.dumps(edited))
     shutil.copy(cases / "t3.json", cases / "t2.json")                     # another case's
-    other, _ = partial_folder(tmp_path / "other", "key2", "test", resume=False)
+    other = partial_folder(tmp_path / "other", "key2", "test", resume=False)[0]
     run_tasks([Task("t3", _square, {"x": 5})], Backend("serial"), CaseStore(other))
     shutil.copy(other / "cases" / "t3.json", cases / "t3.json")           # another run's
     store = CaseStore(folder)
-    assert partial_folder(tmp_path / "out", "key1", "test", resume=True)[1] == 0
-    assert store.ids() == [] and store.refused == {"t0", "t1", "t2", "t3"}
+    assert partial_folder(tmp_path / "out", "key1", "test", resume=True)[1:] == \
+        (0, ["t0", "t1", "t2", "t3"])
+    assert store.scan() == ([], ["t0", "t1", "t2", "t3"])
     again = run_tasks(tasks, Backend("serial"), store)
     assert again == first                                     # all four computed again
     assert CaseStore(folder).ids() == ["t0", "t1", "t2", "t3"]
@@ -119,8 +120,10 @@ def test_resume_says_which_stored_records_it_computed_again(tmp_path, capsys):
     store.put("case00001", {"status": "ok", "value": 1})
     (folder / "cases" / "case00002.json").write_text('{"status": "ok"}')
     _, store, found = _resume_folder(target, "k", "sweep", True)
-    assert found == 1 and store.refused == {"case00002"}
-    assert "1 stored case record(s) not as this run wrote them" in capsys.readouterr().err
+    assert found == 1 and store.ids() == ["case00001"]
+    err = capsys.readouterr().err
+    assert "1 stored case record(s) not as this run wrote them" in err
+    assert err.rstrip().endswith("computed again (case00002)")
 
 
 def _strict(text: str):
@@ -135,7 +138,7 @@ def test_copied_cases_are_strict_json_and_the_store_keeps_nan(tmp_path):
     case's metric): its copy in the result folder is strict JSON with null, as every
     result file; the store keeps NaN, so a resumed run reads back the very record (and a
     warm start its floats to the last bit)."""
-    folder, _ = partial_folder(tmp_path / "out", "k", "test", resume=False)
+    folder = partial_folder(tmp_path / "out", "k", "test", resume=False)[0]
     store = CaseStore(folder)
     record = {"status": "solver failed", "objective": float("nan"), "x": 0.1 + 0.2,
               "metrics": {"forward_speed": float("-inf"), "frequency": 1.0 / 3.0}}
