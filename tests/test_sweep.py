@@ -116,9 +116,14 @@ def test_drive_difference_sets_the_left_drive_from_the_right():
      "sweep.gait.angle_of_attack: has no effect in fish mode"),
     ({"mode": ["fish"], "robot_overrides.fins.area": [0.003, 0.02]},
      "sweep.robot_overrides.fins.area: has no effect in fish mode"),
+    ({"mode": ["fish"], "robot_overrides.fins.added_inertia": [0.0, 1e-4]},
+     "sweep.robot_overrides.fins.added_inertia: has no effect in fish mode"),
+    ({"mode": ["fish"], "robot_overrides.fins.moment_quadratic": [0.0, 1e-3]},
+     "sweep.robot_overrides.fins.moment_quadratic: has no effect in fish mode"),
 ], ids=["typo", "robot-typo", "bad-value-of-the-last-case", "bad-mode", "no-such-item",
         "not-a-list", "zip-lengths", "swept-twice", "self", "difference-and-left",
-        "difference-not-a-number", "difference-below-the-drive", "fish-alpha", "fish-area"])
+        "difference-not-a-number", "difference-below-the-drive", "fish-alpha", "fish-area",
+        "fish-added-inertia", "fish-moment-quadratic"])
 def test_bad_grid_is_one_line_exit_2_before_any_case_runs(grid, expect, tmp_path, capsys,
                                                           monkeypatch):
     def never(*args, **kwargs):

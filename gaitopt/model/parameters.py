@@ -43,6 +43,7 @@ import casadi as ca
 import numpy as np
 
 from ..spec import CPGConstants, Gait, Robot
+from ..spec.robot import FISH_MODE_EDGE_ON
 from .hydrodynamics import HYDRO_FIELDS
 
 
@@ -192,10 +193,6 @@ def physical_layout(top: Topology) -> Layout:
     return Layout(tuple(entries))
 
 
-#: The fins' generalised coefficients that fish mode sets to 0 (edge-on, held fins: nothing
-#: normal to them in the plane of motion); their drag along the chord remains.
-FISH_MODE_EDGE_ON = ("linear_drag_normal", "quadratic_drag_normal", "added_inertia",
-                     "moment_linear", "moment_quadratic")
 
 
 def generalised_values(robot: Robot, mode: str) -> dict[str, object]:

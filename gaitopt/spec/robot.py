@@ -47,6 +47,13 @@ class LinkHydrodynamics(Frozen):
         return any(getattr(self, name) is not None for name in LinkHydrodynamics.model_fields)
 
 
+#: The fins' coefficients (:class:`LinkHydrodynamics`) that fish mode sets to 0: edge-on and
+#: held, nothing of them is normal to the plane of motion; their drag along the chord remains
+#: (:mod:`gaitopt.model.parameters`; a sweep of one of them in fish mode alone is refused).
+FISH_MODE_EDGE_ON = ("linear_drag_normal", "quadratic_drag_normal", "added_inertia",
+                     "moment_linear", "moment_quadratic")
+
+
 class Head(LinkHydrodynamics):
     """Link 0: the head with the swivel unit, hinged to link 1 at J1 = (X, Z)."""
 

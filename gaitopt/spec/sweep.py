@@ -39,6 +39,7 @@ from ..limits import MAX_CASES
 from ..reader import QUOTE_CHARS, ProblemError, field_name, plain_copy, quote, read_input
 from .load import Problem, RobotCache, problem_from_dict
 from .problem import NAME_MAX_LENGTH, plain_name
+from .robot import FISH_MODE_EDGE_ON
 
 SWEEP_KEY = "sweep"
 ALIASES: dict[str, tuple[str, ...]] = {
@@ -293,9 +294,14 @@ def sweep_from_dict(raw: dict[str, Any], where: str, base_dir: Path) -> Sweep:
 
 
 # What fish mode holds (MODEL.md section 5; gaitopt.model.parameters): the fins edge-on and
-# still, so their angle of attack is set to 0 and their area meets no flow.
-NO_EFFECT_IN_FISH_MODE = {"gait.angle_of_attack": "the fins are held: alpha is set to 0",
-                          "robot_overrides.fins.area": "the fins are edge-on: no area"}
+# still, so their angle of attack is set to 0, their area and span meet no flow, and their
+# coefficients normal to the plane (FISH_MODE_EDGE_ON) are set to 0.
+NO_EFFECT_IN_FISH_MODE = {
+    "gait.angle_of_attack": "the fins are held: alpha is set to 0",
+    "robot_overrides.fins.area": "the fins are edge-on: no area",
+    "robot_overrides.fins.span": "the fins are edge-on: no span",
+    **{f"robot_overrides.fins.{name}": f"the fins are edge-on: {name} is set to 0"
+       for name in FISH_MODE_EDGE_ON}}
 
 
 def _check_effect(axes: tuple[Axis, ...], cases: list[Case], where: str) -> None:
