@@ -146,7 +146,7 @@ def _read_csv(path: Path) -> tuple[dict[str, np.ndarray], dict[str, str]]:
                            f"header {len(header)}")
     named = {}
     for j, key in enumerate(header):
-        cells = [row[j] if j < len(row) else "" for row in body]
+        cells = [row[j] for row in body]
         try:
             named[key] = np.array([float(c) if c != "" else np.nan for c in cells])
         except ValueError:
@@ -229,15 +229,16 @@ class Result:
         manifest = read_manifest(folder)
         if manifest is None:
             raise ProblemError(f"{folder}: not a gaitopt result folder (no complete manifest)")
-        kinds = {cls.kind: cls for cls in (SimulationRun, OptimizationRun, SweepRun,
-                                           CalibrationRun)}
-        cls = kinds.get(manifest.get("job"))
-        if cls is OptimizationRun and not (folder / "summary.json").exists() \
-                and (folder / "pareto.json").exists():
-            cls = ParetoRun                      # a front: `gaitopt optimize` of a pareto
-        if cls is None:
+        classes = (SimulationRun, OptimizationRun, ParetoRun, SweepRun, CalibrationRun)
+        of_job = [cls for cls in classes if cls.kind == manifest.get("job")]
+        if not of_job:
+            kinds = dict.fromkeys(cls.kind for cls in classes)
             raise ProblemError(f"{folder}: a result of `gaitopt {manifest.get('job')}`, not "
                                f"of {', '.join(kinds)}")
+        # one job, two results (`gaitopt optimize` of a pareto section writes a front): the
+        # class whose files the manifest lists, else the first (its missing file is named)
+        listed = set(manifest["entries"])
+        cls = next((c for c in of_job if listed.issuperset(c.files)), of_job[0])
         missing = [f for f in cls.files if not (folder / f).is_file()]
         if missing:
             raise ProblemError(f"{folder}: {missing[0]}: missing from the result folder")
@@ -248,7 +249,11 @@ class Result:
 
     @classmethod
     def read(cls, folder: Path, manifest: dict[str, Any]) -> "Result":
-        raise NotImplementedError
+        """The result from its folder's files (checked complete by :meth:`load`): the JSON
+        document ``files[0]`` and the table ``files[1]``, by column."""
+        data = _json(folder / cls.files[0])
+        arrays, units = _read_csv(folder / cls.files[1])
+        return cls(_name_from(data, folder), data, arrays, units, data.get("problem_file"))
 
 
 def _json(path: Path) -> dict[str, Any]:
@@ -294,12 +299,6 @@ class SimulationRun(Result):
         result.save_csv(folder / "trajectory.csv")
         figures.simulation_figures(result, folder, title=self.name)
         animation.save_motion(result, folder / animation.MOTION_FILE, mode=self.mode)    # for `animate`
-
-    @classmethod
-    def read(cls, folder: Path, manifest: dict[str, Any]) -> "SimulationRun":
-        data = _json(folder / "summary.json")
-        arrays, units = _read_csv(folder / "trajectory.csv")
-        return cls(_name_from(data, folder), data, arrays, units, data.get("problem_file"))
 
 
 @dataclass(frozen=True)
@@ -356,12 +355,6 @@ class SweepRun(Result):
         (folder / "sweep.json").write_text(dumps(self.summary) + "\n")
         sweep_figures.sweep_figures(result, folder)
 
-    @classmethod
-    def read(cls, folder: Path, manifest: dict[str, Any]) -> "SweepRun":
-        data = _json(folder / "sweep.json")
-        arrays, units = _read_csv(folder / "sweep.csv")
-        return cls(_name_from(data, folder), data, arrays, units, data.get("problem_file"))
-
 
 @dataclass(frozen=True)
 class ParetoRun(Result):
@@ -372,12 +365,6 @@ class ParetoRun(Result):
 
     kind: ClassVar[str] = "optimize"
     files: ClassVar[tuple[str, ...]] = ("pareto.json", "pareto.csv")
-
-    @classmethod
-    def read(cls, folder: Path, manifest: dict[str, Any]) -> "ParetoRun":
-        data = _json(folder / "pareto.json")
-        arrays, units = _read_csv(folder / "pareto.csv")
-        return cls(_name_from(data, folder), data, arrays, units, data.get("problem_file"))
 
 
 @dataclass(frozen=True)

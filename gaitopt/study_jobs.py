@@ -14,13 +14,14 @@ writes no result folder and keeps its resume folder.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import shutil
 import sys
 import time
 from pathlib import Path
 from typing import Any, Callable
 
+from .api import problem_inputs
+from .codegen.cache import sha256_of
 from .optimize.driver import OptimizationResult
 from .spec.optimize import SampledStarts
 from .optimize.warm_start import folder_of
@@ -68,18 +69,15 @@ def _target(out: str | None, name: str, problem_file: str):
 def _resume_folder(target, key: str, job: str, resume: bool) -> tuple[Path, CaseStore, int]:
     """The run's resume folder, its case store and the cases it already holds."""
     try:
-        folder, found = partial_folder(target.path, key, job, resume)
+        folder, found, refused = partial_folder(target.path, key, job, resume)
     except PartialError as exc:
         raise ProblemError(str(exc)) from None
-    store = CaseStore(folder)
-    store.ids()                                  # (reads every file: fills store.refused)
-    if store.refused:
-        shown = ", ".join(sorted(store.refused)[:5]) + (", ..." if len(store.refused) > 5
-                                                        else "")
-        print(f"gaitopt: warning: --resume: {len(store.refused)} stored case record(s) not "
+    if refused:
+        shown = ", ".join(refused[:5]) + (", ..." if len(refused) > 5 else "")
+        print(f"gaitopt: warning: --resume: {len(refused)} stored case record(s) not "
               f"as this run wrote them (edited, or another case's or run's): computed again "
               f"({shown})", file=sys.stderr)
-    return folder, store, found
+    return folder, CaseStore(folder), found
 
 
 class _Counter:
@@ -167,12 +165,11 @@ def files_read(problems: list[Problem]) -> list[tuple[str, str | None]]:
     2.4 kg: 0.6064 m/s) under the new one's name (4.0 kg: 0.5907 m/s afresh)."""
     paths = set()
     for problem in problems:
-        paths.add((Path(problem.base_dir) / problem.spec.robot).resolve())
+        paths.add(Path(problem_inputs(problem)[1]).resolve())      # its robot file
         guess = folder_of(problem)
         if guess is not None:
             paths.add((guess / MANIFEST).resolve())
-    return [(str(path), hashlib.sha256(path.read_bytes()).hexdigest() if path.is_file()
-             else None) for path in sorted(paths)]
+    return [(str(path), sha256_of(path) if path.is_file() else None) for path in sorted(paths)]
 
 
 # --------------------------------------------------------------------------- optimize studies
