@@ -29,7 +29,7 @@ import yaml
 import gaitopt.parallel as parallel
 import gaitopt.studies as studies
 from gaitopt.cli import main
-from gaitopt.parallel import (WORKER_PRELOAD, Backend, CaseStore, PartialError, Task,
+from gaitopt.parallel import (RECORD, WORKER_PRELOAD, Backend, CaseStore, PartialError, Task,
                               Workers, copy_cases, forkserver_ended, partial_folder,
                               partial_path, run_tasks, worker_environ)
 from gaitopt.problem import problem_from_dict
@@ -817,9 +817,10 @@ def test_a_200_case_optimisation_sweep_interrupted_half_way_and_resumed(tmp_path
     runs = {key: r["run"] for key, r in records.items()}
     assert [k for k, run in runs.items() if run == "first"] == sorted(before)
     assert list(runs.values()).count("second") == n - stored
-    # the interrupted run's records, unchanged (the copies strict JSON: NaN as null)
+    # the interrupted run's records, unchanged (the copies strict JSON: NaN as null; the
+    # store's files hold each beside its seal)
     for key, text in before.items():
-        assert records[key] == plain(json.loads(text)), key
+        assert records[key] == plain(json.loads(text)[RECORD]), key
     for text in (out / "cases").glob("*.json"):
         _strict(text.read_text())
     # the table is the records'; exit 0 only if every optimum is verified
