@@ -173,7 +173,7 @@ def optimize_job(problem_file: str, out: str | None = None,
     (the status and diagnostics are written all the same); ``race``: with ``race.gif``
     (``--no-animation``: without)."""
     from .optimize.heading import notice as tail_notice
-    from .optimize.verify import failure_text
+    from .report.optimization import failure_text
 
     problem = spec.read(problem_file)     # a missing optimize: section fails in run()
     if spec.is_study(problem.spec.optimize):         # sampled starts, a Pareto front

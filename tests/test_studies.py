@@ -755,15 +755,15 @@ def test_a_case_records_every_iteration_of_its_optimum(monkeypatch):
     start's solve and of the re-solves that refined it, as ``summary.json``'s solver
     iterations + refine_iterations: the record held the last re-solve's alone (5 for a
     start whose solve took 37)."""
-    import gaitopt.cases as cases
-    from gaitopt.optimize.driver import run
+    from gaitopt.optimize import driver
 
     raw = _small()
     problem = problem_from_dict(raw, "max_speed.yaml (test variant)", PROBLEMS)
-    result = run(problem)
+    result = driver.run(problem)
     solving = result.solving()
     assert solving["refine_iterations"] > 0        # refined: the last solve is not the first
-    monkeypatch.setattr(cases, "optimize_run", lambda problem: result)
+    # (optimize_case imports driver.run when it runs: gaitopt.cases' module docstring)
+    monkeypatch.setattr(driver, "run", lambda problem: result)
     record = optimize_case({"raw": raw, "where": "max_speed.yaml", "base_dir": str(PROBLEMS)})
     assert record["iterations"] == solving["iterations"] + solving["refine_iterations"]
     assert record["iterations"] > result.solution.iterations

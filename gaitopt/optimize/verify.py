@@ -200,12 +200,6 @@ GRID_TOLERANCES = (("max_node_deviation_scaled", "node_state"),
 GRID_CRITERIA = frozenset(name for name, _ in GRID_TOLERANCES)
 
 
-def failure_text(failures: list[str], hint: str = "") -> str:
-    """The failed checks as one line (the CLI's error line and report.md say the same), with
-    :func:`grid_hint`'s advice after them when there is one."""
-    return "; ".join(failures) + (f" ({hint})" if hint else "")
-
-
 def grid_hint(criteria: list[Criterion], transcription) -> str:
     """What to change when a grid criterion (:data:`GRID_CRITERIA`) failed: the shooting
     grid, named with its size and a doubled one; "" when none failed. (min_peak_moment at 40

@@ -9,7 +9,6 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .canvas import new_figure
-from ..optimize.verify import failure_text
 from .figures import axis_label, save_figure
 
 if TYPE_CHECKING:
@@ -20,6 +19,12 @@ _OPT, _BASE = "tab:red", "tab:blue"
 # the paper's Fig. 5 gait only where a problem sets it (summary.json keeps the key
 # ``paper_gait`` for it, which Result.load reads; the labels say what it is).
 OWN_GAIT = "own gait"
+
+
+def failure_text(failures: list[str], hint: str = "") -> str:
+    """The failed checks as one line (the CLI's error line and report.md say the same), with
+    the verification's hint (``gaitopt.optimize.verify.grid_hint``) after them if any."""
+    return "; ".join(failures) + (f" ({hint})" if hint else "")
 
 
 def _last_cycle(res, cycles_back: int = 1):
