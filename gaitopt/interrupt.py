@@ -110,10 +110,12 @@ def _send_again(signum: int) -> None:
     raised it. Not once: a send can land while this hook still runs (starting this thread
     can take longer than the period on a loaded machine), and an exception raised in the
     hook is lost as well ("Exception ignored in sys.unraisablehook"): the handler then
-    leaves it for the next send (:func:`_in_hook`)."""
+    leaves it for the next send (:func:`_in_hook`). It stops when the block that handles
+    signals has ended too (:func:`handled` clears ``lost``; its handler is no longer this
+    module's): the caller's own handler would get a signal every period."""
     while True:
         time.sleep(RESEND_PERIOD)
-        if not _state.lost or _state.complete:
+        if not _state.lost or _state.complete or signal.getsignal(signum) is not _handler:
             return
         os.kill(os.getpid(), signum)
 
@@ -144,7 +146,7 @@ def _handler(signum: int, frame) -> None:
         return                     # the first signal is being handled, or too late
     if _state.depth == 0 and _in_importlib(frame):
         # not raised inside importlib: the same signal again, a moment later, outside it
-        threading.Timer(0.005, os.kill, (os.getpid(), signum)).start()
+        threading.Timer(RESEND_PERIOD, os.kill, (os.getpid(), signum)).start()
         return
     _state.received = signum
     # the Interrupted may leave a file open (raised between its open and its with, in
@@ -196,6 +198,7 @@ def handled(final: bool = False, notice: str | None = None,
     try:
         yield
     finally:
+        _state.lost = False        # (no more sends: _send_again)
         sys.unraisablehook = hook
         if final:                  # (the state stays: a watchdog may still read it)
             for s in SIGNALS:

@@ -428,3 +428,27 @@ def test_a_library_callers_warning_filters_are_restored_after_a_signal():
             os.kill(os.getpid(), signal.SIGINT)
             time.sleep(1.0)                       # the handler raises here
     assert list(warnings.filters) == before
+
+
+def test_a_swallowed_signal_is_not_sent_again_after_its_block():
+    """A signal whose Interrupted was swallowed is sent again until the handler raises it
+    (tests above); if the block ends first, the sends stop with it: the caller's own handler,
+    back in place, would get one every 5 ms (SIGTERM's default would end the process)."""
+    from types import SimpleNamespace
+
+    from gaitopt import interrupt
+
+    got = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: got.append(signum))
+    try:
+        try:
+            with interrupt.handled(final=False):
+                # as Python calls the hook for an Interrupted raised in a weakref callback
+                interrupt._unraisable(SimpleNamespace(
+                    exc_value=interrupt.Interrupted(signal.SIGINT)))
+        except interrupt.Interrupted:
+            pass                           # (a send that landed before the block's end)
+        time.sleep(20 * interrupt.RESEND_PERIOD)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    assert got == []
