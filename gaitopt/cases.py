@@ -28,8 +28,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from . import simulate  # noqa: F401  (what run_case runs, preloaded with this module:
-from .model import dynamics  # noqa: F401  the module docstring)
+from . import simulate  # noqa: F401  (what run_case runs: preloaded, the module docstring)
 from .metrics import Samples, evaluate
 from .parallel import Record
 from .spec import problem_from_dict

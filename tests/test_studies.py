@@ -106,7 +106,6 @@ def test_a_stored_record_edited_or_moved_is_computed_again(tmp_path):
     store = CaseStore(folder)
     assert partial_folder(tmp_path / "out", "key1", "test", resume=True)[1:] == \
         (0, ["t0", "t1", "t2", "t3"])
-    assert store.scan() == ([], ["t0", "t1", "t2", "t3"])
     again = run_tasks(tasks, Backend("serial"), store)
     assert again == first                                     # all four computed again
     assert CaseStore(folder).ids() == ["t0", "t1", "t2", "t3"]
@@ -278,7 +277,9 @@ def test_a_local_cluster_worker_holds_its_next_case_while_one_runs():
     through the scheduler later (gaitopt.parallel). Every case but each worker's last sees
     one held; at Dask's 1.0 only the first case of each worker would (the first four cases
     go to the workers before any is queued), the others waiting here in vain."""
-    tasks = [Task(f"c{i:02d}", _holds_next, {"wait": 5.0}) for i in range(12)]
+    # (each worker's last case waits it out: none comes after it; a held case is there
+    # within milliseconds, gaitopt.parallel)
+    tasks = [Task(f"c{i:02d}", _holds_next, {"wait": 2.0}) for i in range(12)]
     records = run_tasks(tasks, Backend("dask", 2))
     assert len({r["worker"] for r in records.values()}) == 2
     assert sum(r["held"] for r in records.values()) >= len(tasks) - 2

@@ -24,6 +24,7 @@ import numpy as np
 from gaitopt import load
 from gaitopt.metrics import Samples, evaluate
 from gaitopt.optimize.driver import build_nlp
+from gaitopt.optimize.startup import with_rate
 from gaitopt.optimize.transcription import model_parameters, theta_layout
 from gaitopt.optimize.verify import BODY, limit_ratios
 from gaitopt.simulate import AVERAGE_SPEED, initial_state, simulate_parameters
@@ -45,9 +46,7 @@ def main(argv: list[str] | None = None) -> None:
     p = np.asarray(model_parameters(nlp.model, theta, nlp.p_ref), float).ravel()
     rate = summary.get("startup", {}).get("convergence_rate_1_s")
     if rate is not None:                       # the start-up the optimum chose
-        layout = nlp.model.layout
-        p = np.asarray(layout.assemble(**{**layout.split(p),
-                                          "convergence_rate": np.array([rate])}), float).ravel()
+        p = np.asarray(with_rate(nlp, p, rate), float).ravel()
     run = simulate_parameters(nlp.model, p, initial_state(problem, nlp.model, p),
                               args.duration, samples_per_cycle=args.samples)
 

@@ -193,8 +193,6 @@ def physical_layout(top: Topology) -> Layout:
     return Layout(tuple(entries))
 
 
-
-
 def generalised_values(robot: Robot, mode: str) -> dict[str, object]:
     """The generalised hydrodynamics' parameters of a robot (omitted fields are 0)."""
     def value(link, name: str) -> float:
