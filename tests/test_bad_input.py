@@ -222,6 +222,8 @@ CASES = [
          problem=set_("gait.amplitudes", [0.2, 0.2, 0.2])),
     Case("negative-amplitude", (P, "gait.amplitudes.4", "greater than or equal to 0"),
          problem=set_("gait.amplitudes", [0.2, 0.2, 0.2, 0.2, -0.2])),
+    Case("negative-amplitude-scale", (P, "cpg.amplitude_scales.0", "greater than or equal to 0"),
+         problem=set_("cpg.amplitude_scales", [-0.25, 0.3, 0.35, 0.45, 0.3])),
     Case("wrong-number-of-amplitude-scales", (P, "cpg.amplitude_scales", "4 values", "5 joints"),
          problem=set_("cpg.amplitude_scales", [1, 1, 1, 1])),
     Case("angle-of-attack-without-fins", (P, "gait.angle_of_attack", "no fins"),

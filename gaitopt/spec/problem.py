@@ -29,8 +29,10 @@ class CPGConstants(Frozen):
     frequency_offset: si("Hz", ge=0) = Field(0.3, description="c_nu0, Ijspeert 2007")
     amplitude_gain: si("rad", ge=0) = Field(0.065, description="c_R1, Ijspeert 2007")
     amplitude_offset: si("rad", ge=0) = Field(0.196, description="c_R0, Ijspeert 2007")
-    amplitude_scales: list[Dimensionless] | None = Field(
-        None, description="per-joint factor on R(d) (body joints, then fins); default 1")
+    amplitude_scales: list[si("1", ge=0)] | None = Field(
+        None, description="per-joint factor on R(d) (body joints, then fins); default 1; "
+                          "not negative, as gait.amplitudes (R < 0 swings that joint as "
+                          "|R| half a cycle later, outside the optimiser's amplitude bounds)")
     convergence_rate: si("1/s", gt=0) = Field(20.0, description="a, Ijspeert 2007")
     coupling_weight: si("1/s", ge=0) = Field(10.0, description="neighbour weights, Ijspeert")
 
