@@ -401,11 +401,11 @@ def settle(model: SwimmerModel, p: np.ndarray, x0: np.ndarray, rule: SettleRule,
         block, start, tested = so_far[:-2, tested:], tested, so_far.shape[1] - 1
         return refuse(block, start)
 
-    def settled(traj: np.ndarray, speeds: np.ndarray, reached: bool, cycles: int,
+    def settled(traj: np.ndarray, cycle_v: np.ndarray, reached: bool, n_cycles: int,
                 d: np.ndarray) -> Settled:
         return Settled(trajectory=traj, dt=dt, model=model, parameters=p,
                        samples_per_cycle=spc, joint_names=tuple(joint_names),
-                       cycle_speeds=speeds, steady=reached, cycles=cycles, distances=d,
+                       cycle_speeds=cycle_v, steady=reached, cycles=n_cycles, distances=d,
                        creep=creep_bound(d, rule.cycles, rule.max_cycles))
 
     first = sim.run(x0, p, dt, cycles * spc, until=refused_so_far if refuse else None)

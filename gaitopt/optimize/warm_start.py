@@ -235,7 +235,7 @@ def read_warm_start(problem: Problem) -> WarmStart | None:
         what = "not a gaitopt result folder" if manifest is None else \
             f"a result of `gaitopt {manifest.get('job')}`"
         raise refuse(f"is {what}, not one of `gaitopt optimize`")
-    if not (folder / "summary.json").exists() and (folder / "pareto.json").exists():
+    if "summary.json" not in manifest["entries"] and "pareto.json" in manifest["entries"]:
         raise refuse("is a Pareto front (many optima): name the folder of one optimisation")
     changed = changed_since_written(folder, manifest, ("summary.json", "trajectory.csv"))
     if changed:

@@ -18,11 +18,12 @@ _OPT, _BASE = "tab:red", "tab:blue"
 # The gait an optimum is compared with is the problem's own ``gait:``, on the problem's robot:
 # the paper's Fig. 5 gait only where a problem sets it (summary.json keeps the key
 # ``paper_gait`` for it, which Result.load reads; the labels say what it is).
-OWN_GAIT = "own gait"
+OWN_GAIT_LABEL = "own gait"
 
 
 def failure_text(failures: list[str], hint: str = "") -> str:
-    """The failed checks as one line (the CLI's error line and report.md say the same), with
+    """An optimum's failed checks as one line (the CLI's error line and report.md's
+    verification say the same), with
     the verification's hint (``gaitopt.optimize.verify.grid_hint``) after them if any."""
     return "; ".join(failures) + (f" ({hint})" if hint else "")
 
@@ -46,7 +47,8 @@ def overlay_figure(result) -> Figure:
     so, po = slice(None), (orbit.time - orbit.time[0]) / (orbit.time[-1] - orbit.time[0])
     rows = [("dX", "forward speed"), ("M_Theta", "moment about (X, Z)")]
     for ax, (name, title) in zip(axes[:2], rows):
-        ax.plot(pb, base[name][sb], color=_BASE, label=f"{OWN_GAIT} ({base.frequency:.2f} Hz)")
+        ax.plot(pb, base[name][sb], color=_BASE,
+                label=f"{OWN_GAIT_LABEL} ({base.frequency:.2f} Hz)")
         ax.plot(po, orbit[name][so], color=_OPT, label=f"optimised ({orbit.frequency:.2f} Hz)")
         ax.set_ylabel(axis_label(orbit, name))
         ax.set_title(title, loc="left", fontsize=10)
@@ -78,7 +80,7 @@ def _transient_overlay(result) -> Figure:
     axes = fig.subplots(3, 1, sharex=True)
     keep = base.time <= horizon + 1e-12
     for ax, name in zip(axes, ("X", "dX", "M_Theta")):
-        ax.plot(base.time[keep], base[name][keep], color=_BASE, label=OWN_GAIT)
+        ax.plot(base.time[keep], base[name][keep], color=_BASE, label=OWN_GAIT_LABEL)
         ax.plot(orbit.time, orbit[name], color=_OPT, label="optimised")
         ax.set_ylabel(axis_label(orbit, name))
         ax.grid(alpha=0.3)
@@ -94,7 +96,7 @@ def body_wave_figure(result, phases: int = 8) -> Figure:
     fig = new_figure(figsize=(10, 4.2), layout="constrained")
     axes = fig.subplots(1, 2, sharey=True)
     sb, _ = _last_cycle(base)
-    for ax, res, sl, title, color in ((axes[0], base, sb, OWN_GAIT, _BASE),
+    for ax, res, sl, title, color in ((axes[0], base, sb, OWN_GAIT_LABEL, _BASE),
                                       (axes[1], orbit, slice(None), "optimised", _OPT)):
         pts = res.points[:, :, sl]
         idx = np.linspace(0, pts.shape[2] - 1, phases, endpoint=False).astype(int)
@@ -140,7 +142,7 @@ def write_race(result, out_dir: Path) -> Path | None:
     optimum = result.verification.settled if periodic else result.verification.orbit
     if optimum is None:
         return None
-    return animate_race([(OWN_GAIT, result.baseline), ("optimised", optimum)],
+    return animate_race([(OWN_GAIT_LABEL, result.baseline), ("optimised", optimum)],
                         Path(out_dir) / RACE_FILE, fps=RACE_FPS, max_seconds=RACE_SECONDS,
                         mode=result.problem.spec.mode)
 
@@ -188,7 +190,7 @@ def report_markdown(summary: dict, problem_name: str, race: bool = False) -> str
                  == "periodic" else
                  "Both gaits start from rest; their figures are over the objective's final "
                  "window, the optimum's from its CVODES re-simulation."), "",
-             f"| quantity | {OWN_GAIT} | optimised | unit |", "|---|---|---|---|"]
+             f"| quantity | {OWN_GAIT_LABEL} | optimised | unit |", "|---|---|---|---|"]
     lines += [f"| {label} | {_fmt(base[key])} | {_fmt(opt[key])} | {unit} |"
               for label, key, unit in rows]
     lines += ["", "## Optimal CPG parameters", "", "| parameter | value | unit |", "|---|---|---|"]
